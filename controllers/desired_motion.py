@@ -1,0 +1,86 @@
+"""Desired joint motion for the detumbling stage (SPEC 2.3, "Desired motion").
+
+The seed gives no reference trajectory; ours stops every coordinate smoothly: each desired
+rate decays from its initial value to zero over a detumble time ``T_d``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+__all__ = ["QuinticRateDecay"]
+
+
+class QuinticRateDecay:
+    r"""Desired motion whose rates decay from ``qd0`` to zero with a quintic smooth step.
+
+    With :math:`x = t / T_d` and the quintic smooth step
+    :math:`b(x) = 10x^3 - 15x^4 + 6x^5` (:math:`b(0)=0`, :math:`b(1)=1`, :math:`b'` and
+    :math:`b''` zero at both ends), for :math:`0 \le t < T_d`:
+
+    .. math::
+
+        \dot q_d(t)  &= \dot q_0 \,(1 - b(x)) \\
+        q_d(t)       &= q_0 + \dot q_0 T_d \, B(x), \quad
+                        B(x) = \int_0^x (1 - b) = x - \tfrac52 x^4 + 3x^5 - x^6 \\
+        \ddot q_d(t) &= -\dot q_0 \, b'(x) / T_d, \quad b'(x) = 30 x^2 (1 - x)^2
+
+    and for :math:`t \ge T_d`: :math:`q_d = q_0 + \dot q_0 T_d / 2` (as :math:`B(1) = 1/2`),
+    :math:`\dot q_d = \ddot q_d = 0`. Position, rate, acceleration (and jerk) are continuous
+    at ``t = 0`` and ``t = T_d``.
+
+    Args:
+      q0: initial coordinates (rad), shape (n,).
+      qd0: initial rates (rad/s), shape (n,).
+      T_d: detumble time (s), > 0.
+    """
+
+    def __init__(self, q0, qd0, T_d: float):
+        self.q0 = _vector("q0", q0)
+        self.qd0 = _vector("qd0", qd0)
+        if self.qd0.shape != self.q0.shape:
+            raise ValueError(f"qd0: expected shape {self.q0.shape} (as q0), found {self.qd0.shape}")
+        T_d = float(T_d)
+        if not (math.isfinite(T_d) and T_d > 0.0):
+            raise ValueError(f"T_d: expected a finite detumble time > 0 s, found {T_d!r}")
+        self.T_d = T_d
+        self.q_final = self.q0 + 0.5 * T_d * self.qd0
+        self.q_final.setflags(write=False)
+
+    def coefficients(self, t: float) -> tuple[float, float, float]:
+        """Scalars (c_q, c_qd, c_qdd), with q_d = q0 + c_q qd0, qd_d = c_qd qd0, qdd_d = c_qdd qd0."""
+        if not t >= 0.0:  # also rejects NaN
+            raise ValueError(f"t: expected a time >= 0 s, found {t!r}")
+        T_d = self.T_d
+        if t >= T_d:
+            return 0.5 * T_d, 0.0, 0.0
+        x = t / T_d
+        x2 = x * x
+        x3 = x2 * x
+        c_q = T_d * x * (1.0 + x3 * (-2.5 + x * (3.0 - x)))
+        c_qd = 1.0 - x3 * (10.0 + x * (-15.0 + 6.0 * x))
+        one_minus_x = 1.0 - x
+        c_qdd = -30.0 * x2 * one_minus_x * one_minus_x / T_d
+        return c_q, c_qd, c_qdd
+
+    def evaluate(self, t: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(q_d, qd_d, qdd_d) at time ``t`` (s, >= 0): rad, rad/s, rad/s^2, new arrays."""
+        c_q, c_qd, c_qdd = self.coefficients(t)
+        return self.q0 + c_q * self.qd0, c_qd * self.qd0, c_qdd * self.qd0
+
+    def evaluate_into(self, t: float, q_d: np.ndarray, qd_d: np.ndarray, qdd_d: np.ndarray) -> None:
+        """As :meth:`evaluate`, writing into caller-owned arrays (no allocation per call)."""
+        c_q, c_qd, c_qdd = self.coefficients(t)
+        np.multiply(self.qd0, c_q, out=q_d)
+        np.add(q_d, self.q0, out=q_d)
+        np.multiply(self.qd0, c_qd, out=qd_d)
+        np.multiply(self.qd0, c_qdd, out=qdd_d)
+
+
+def _vector(key: str, value) -> np.ndarray:
+    arr = np.array(value, dtype=float)  # a copy: later changes to the caller's array do not leak in
+    if arr.ndim != 1 or not np.all(np.isfinite(arr)):
+        raise ValueError(f"{key}: expected a 1-D array of finite numbers, found {value!r}")
+    arr.setflags(write=False)
+    return arr

@@ -1,0 +1,41 @@
+"""Errors tsrsim reports to its users.
+
+Every error a user can cause (a bad scenario, an unknown controller, a corrupt log)
+is a :class:`TsrsimError` whose message is one line naming the file, the key and what
+was expected. The CLI prints that line and exits with ``exit_code``, no traceback.
+"""
+from __future__ import annotations
+
+
+class TsrsimError(Exception):
+    """Base class. The CLI prints ``str(e)`` and exits with ``exit_code``."""
+
+    exit_code = 2
+
+
+class ScenarioError(TsrsimError):
+    """A scenario file or override is malformed or out of range."""
+
+    exit_code = 2
+
+    def __init__(self, source: str, key: str, expected: str):
+        self.source, self.key, self.expected = source, key, expected
+        where = f"{source}: " if source else ""
+        keypart = f"key '{key}': " if key else ""
+        super().__init__(f"{where}{keypart}{expected}")
+
+
+class LogError(TsrsimError):
+    """A log file is missing, unreadable, corrupt or not a tsrsim log."""
+
+    exit_code = 2
+
+
+class SimulationError(TsrsimError):
+    """The simulation failed (diverged, MuJoCo warning). The log is finalised."""
+
+    exit_code = 1
+
+    def __init__(self, t: float, quantity: str, detail: str):
+        self.t, self.quantity, self.detail = t, quantity, detail
+        super().__init__(f"simulation failed at t = {t:.6g} s: {quantity}: {detail}")

@@ -1,0 +1,165 @@
+"""Orbital environment of every simulated body (SPEC 0).
+
+The world frame of the MuJoCo model is the platform's orbital frame O xyz (x radial
+outward, y along-track, z orbit normal), which rotates at the orbital rate ``w`` about
++z. MuJoCo integrates as if that frame were inertial, so the fictitious and tidal
+forces are applied here, per body, at its centre of mass:
+
+* ``hill`` (linearised Clohessy-Wiltshire), per unit mass::
+
+      f/m = (3 w^2 x + 2 w yd,  -2 w xd,  -w^2 z)
+
+* ``exact``: two-body gravity about a circular reference orbit of radius
+  ``R0 = (mu / w^2)^(1/3)``, in the same rotating frame::
+
+      f/m = g(R0 ex + r) - g(R0 ex) - 2 w ez x v - w ez x (w ez x r),  g(p) = -mu p / |p|^3
+
+* the gravity-gradient torque ``tau_gg = 3 mu/|p|^3 c x (I c)`` (``c`` the radial unit
+  vector, ``I`` the body's inertia about its CoM; in ``hill`` mode ``mu/|p|^3 = w^2`` and
+  ``c = ex``).
+
+The forces are evaluated from the state at which the integrator needs them: the
+simulation installs :meth:`OrbitalForces.apply` inside MuJoCo's passive-force callback,
+which runs at every RK4 stage (so RK4 stays fourth order), and writes them into
+``xfrc_applied`` (which MuJoCo accumulates later in the same stage). The velocity of each
+CoM comes from ``cvel`` of the same stage, so the Coriolis term is never stale.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numba
+import numpy as np
+
+MU_EARTH = 3.986004418e14  # m^3/s^2
+
+
+@numba.njit(cache=True)
+def _orbital_kernel(exact, w, mu, r0, gg, mass, inertia, enabled, rootid,
+                    xipos, ximat, cvel, subtree_com, out):  # pragma: no cover - jitted
+    """Add the orbital force and torque of every enabled body to ``out`` (nbody, 6)."""
+    w2 = w * w
+    for b in range(1, mass.shape[0]):
+        if not enabled[b]:
+            continue
+        m = mass[b]
+        x, y, z = xipos[b, 0], xipos[b, 1], xipos[b, 2]
+        # CoM linear velocity: cvel is (omega, v) at the subtree CoM of the root body.
+        rt = rootid[b]
+        dx, dy, dz = x - subtree_com[rt, 0], y - subtree_com[rt, 1], z - subtree_com[rt, 2]
+        ox, oy, oz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+        vx = cvel[b, 3] + oy * dz - oz * dy
+        vy = cvel[b, 4] + oz * dx - ox * dz
+        if exact:
+            px, py, pz = r0 + x, y, z
+            p2 = px * px + py * py + pz * pz
+            p = np.sqrt(p2)
+            k = mu / (p2 * p)
+            ax = -k * px + mu / (r0 * r0) + w2 * x + 2.0 * w * vy
+            ay = -k * py + w2 * y - 2.0 * w * vx
+            az = -k * pz
+            cx, cy, cz = px / p, py / p, pz / p
+            kgg = 3.0 * k
+        else:
+            ax = 3.0 * w2 * x + 2.0 * w * vy
+            ay = -2.0 * w * vx
+            az = -w2 * z
+            cx, cy, cz = 1.0, 0.0, 0.0
+            kgg = 3.0 * w2
+        out[b, 0] += m * ax
+        out[b, 1] += m * ay
+        out[b, 2] += m * az
+        if gg:
+            # ximat is R (inertial frame -> world); c in body axes is R^T c_world.
+            c0 = ximat[b, 0] * cx + ximat[b, 3] * cy + ximat[b, 6] * cz
+            c1 = ximat[b, 1] * cx + ximat[b, 4] * cy + ximat[b, 7] * cz
+            c2 = ximat[b, 2] * cx + ximat[b, 5] * cy + ximat[b, 8] * cz
+            i0, i1, i2 = inertia[b, 0] * c0, inertia[b, 1] * c1, inertia[b, 2] * c2
+            t0 = kgg * (c1 * i2 - c2 * i1)
+            t1 = kgg * (c2 * i0 - c0 * i2)
+            t2 = kgg * (c0 * i1 - c1 * i0)
+            out[b, 3] += ximat[b, 0] * t0 + ximat[b, 1] * t1 + ximat[b, 2] * t2
+            out[b, 4] += ximat[b, 3] * t0 + ximat[b, 4] * t1 + ximat[b, 5] * t2
+            out[b, 5] += ximat[b, 6] * t0 + ximat[b, 7] * t1 + ximat[b, 8] * t2
+
+
+@dataclass(frozen=True)
+class OrbitSettings:
+    """Resolved orbital settings (see :class:`tsrsim.scenario.OrbitConfig`)."""
+
+    model: str = "hill"
+    rate_rad_s: float = 0.001033
+    gravity_gradient_torque: bool = True
+    mu: float = MU_EARTH
+
+    @property
+    def radius_m(self) -> float:
+        """Reference orbit radius R0 = (mu / w^2)^(1/3), m."""
+        return (self.mu / self.rate_rad_s**2) ** (1.0 / 3.0)
+
+
+class OrbitalForces:
+    """Per-body orbital forcing of one compiled model and its data.
+
+    Args:
+      model, data: the MuJoCo model and data it acts on (arrays are bound once).
+      settings: orbital model, rate and switches.
+      disabled_bodies: names of bodies whose forcing is off (e.g. the seed's target).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, settings: OrbitSettings,
+                 disabled_bodies: tuple[str, ...] = ()):
+        if settings.model not in ("hill", "exact"):
+            raise ValueError(f"orbit model must be 'hill' or 'exact', got {settings.model!r}")
+        self.settings = settings
+        self.enabled = np.ones(model.nbody, dtype=np.bool_)
+        self.enabled[0] = False
+        for name in disabled_bodies:
+            bid = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, name)
+            if bid < 0:
+                raise ValueError(f"orbit.disabled_bodies: no body named {name!r}")
+            self.enabled[bid] = False
+        self._args = (
+            settings.model == "exact", float(settings.rate_rad_s), float(settings.mu),
+            float(settings.radius_m), bool(settings.gravity_gradient_torque),
+            model.body_mass, model.body_inertia, self.enabled, model.body_rootid,
+            data.xipos, data.ximat, data.cvel, data.subtree_com,
+        )
+
+    def add_to(self, out: np.ndarray) -> None:
+        """Add the orbital forces/torques (world axes, at each CoM) to ``out`` (nbody, 6)."""
+        _orbital_kernel(*self._args, out)
+
+
+class ExternalForces:
+    """Owner of ``data.xfrc_applied`` during a run, installed as MuJoCo's passive callback.
+
+    At every evaluation of the dynamics (every RK4 stage) it writes
+    ``xfrc_applied = loads + orbital(state)``, where ``loads`` are persistent external
+    loads (zero unless a contact model or a user sets them).
+    """
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, orbital: OrbitalForces | None):
+        self.data = data
+        self.loads = np.zeros((model.nbody, 6))
+        self._xfrc = data.xfrc_applied
+        self.orbital = orbital
+        self._active = False
+
+    def __call__(self, model, data) -> None:  # the mjcb_passive signature
+        self._xfrc[:] = self.loads
+        if self.orbital is not None:
+            self.orbital.add_to(self._xfrc)
+
+    def __enter__(self):
+        if mujoco.get_mjcb_passive() is not None:
+            raise RuntimeError("another passive-force callback is installed (one run at a time per process)")
+        mujoco.set_mjcb_passive(self)
+        self._active = True
+        return self
+
+    def __exit__(self, *exc):
+        mujoco.set_mjcb_passive(None)
+        self._active = False
+        return False

@@ -1,0 +1,247 @@
+"""The simulation loop: scenario -> model -> (physics steps, control period) -> logs.
+
+::
+
+    sc = load_scenario("detumble")
+    result = Simulation(sc).run("runs/detumble.mcap")
+
+Each control period: measure -> controller.step -> actuators (saturated) -> ``substeps``
+physics steps (orbital forces evaluated inside MuJoCo's passive callback at every
+integrator stage) -> forward pass at the new state -> divergence check -> log.
+"""
+from __future__ import annotations
+
+import platform
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+import controllers
+from tsrsim import __version__
+from tsrsim.errors import ScenarioError, SimulationError
+from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
+from tsrsim.scenario import Scenario
+from tsrsim.schemas import CONTROLLER_STATE_SCHEMA
+from tsrsim.systems import make_system
+from tsrsim.visual import BodyFrames
+
+_WARNING_NAMES = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if k != "mjNWARNING"}
+
+
+def versions() -> dict[str, str]:
+    """Versions of everything that decides a run's numbers."""
+    return {
+        "tsrsim": __version__,
+        "mujoco": mujoco.__version__,
+        "numpy": np.__version__,
+        "python": platform.python_version(),
+        "platform": platform.platform(),
+    }
+
+
+@dataclass
+class RunResult:
+    """Outcome of one run."""
+
+    scenario: Scenario
+    controller: str
+    status: str  # "completed", "diverged" or "interrupted"
+    t_end: float
+    n_control_steps: int
+    wall_time_s: float
+    log_path: Path | None = None
+    error: SimulationError | None = None
+    states: np.ndarray | None = None  # (steps + 1, n) when recorded
+
+    @property
+    def realtime_factor(self) -> float:
+        return self.t_end / self.wall_time_s if self.wall_time_s > 0 else float("inf")
+
+
+class Simulation:
+    """One scenario, ready to run.
+
+    Args:
+      scenario: the validated scenario.
+      model: an already compiled model to use instead of building one (replay).
+      model_xml: its XML, if known (embedded in the log).
+    """
+
+    def __init__(self, scenario: Scenario, *, model: mujoco.MjModel | None = None, model_xml: str | None = None):
+        self.scenario = scenario
+        self.system = make_system(scenario, model=model)
+        if model_xml is not None:
+            self.system.model_xml = model_xml
+        self.model, self.data = self.system.model, self.system.data
+        orbit = scenario.orbit
+        self.orbital = None
+        if orbit.enabled:
+            try:
+                self.orbital = OrbitalForces(
+                    self.model, self.data,
+                    OrbitSettings(orbit.model, orbit.rate_rad_s, orbit.gravity_gradient_torque),
+                    orbit.disabled_bodies,
+                )
+            except ValueError as exc:
+                raise ScenarioError(scenario.name, "orbit.disabled_bodies", str(exc)) from None
+        self.external = ExternalForces(self.model, self.data, self.orbital)
+        self.system.reset()
+        try:
+            self.controller = controllers.make(scenario.controller.name, self._context())
+        except controllers.UnknownControllerError as exc:
+            raise ScenarioError(scenario.name, "controller.name", exc.args[0]) from None
+        except (ValueError, TypeError) as exc:
+            raise ScenarioError(scenario.name, "controller.params", str(exc)) from None
+
+    def _context(self) -> controllers.ControllerContext:
+        sc = self.scenario
+        return controllers.ControllerContext(
+            system=sc.system,
+            coord_names=tuple(self.system.coord_names),
+            actuator_names=tuple(self.system.actuator_names),
+            control_dt=sc.control.period_s,
+            params=dict(sc.controller.params),
+            initial=self.system.measure(0.0),
+            extra=getattr(self.system, "controller_extra", lambda: {})(),
+        )
+
+    # -------------------------------------------------------------- logging
+    def _open_log(self, path: Path):
+        from tsrsim import mcaplog
+
+        sc = self.scenario
+        log = mcaplog.LogWriter(path, chunk_size=sc.log.chunk_size_bytes)
+        vers = versions()
+        log.add_metadata("tsrsim", {
+            **{f"version.{k}": v for k, v in vers.items()},
+            "scenario": sc.name, "system": sc.system, "controller": sc.controller.name,
+            "seed": str(sc.seed), "physics_dt_s": repr(sc.physics.timestep_s),
+            "control_dt_s": repr(sc.control.period_s), "duration_s": repr(sc.duration_s),
+        })
+        log.add_attachment("scenario.yaml", sc.to_yaml().encode(), "application/yaml")
+        if self.system.model_xml is not None:
+            log.add_attachment("model.xml", self.system.model_xml.encode(), "application/xml")
+        buf = np.zeros(mujoco.mj_sizeModel(self.model), dtype=np.uint8)
+        mujoco.mj_saveModel(self.model, None, buf)
+        log.add_attachment("model.mjb", buf.tobytes(), "application/octet-stream")
+        self.system.log_channels(log)
+        self._frames = BodyFrames(self.model, self.data)
+        self._ch_tf = log.channel("/tf", "foxglove.FrameTransforms", mcaplog.FRAME_TRANSFORMS_SCHEMA)
+        self._ch_scene = log.channel("/scene", "foxglove.SceneUpdate", mcaplog.SCENE_UPDATE_SCHEMA)
+        self._ch_ctrl = None
+        if self.controller.state():
+            self._ch_ctrl = log.channel("/controller/state", "tsrsim.ControllerState", CONTROLLER_STATE_SCHEMA)
+        log.write(self._ch_scene, 0, self._frames.scene_update({"sec": mcaplog.RUN_EPOCH_NS // 10**9, "nsec": 0}))
+        return log
+
+    def _log_step(self, log, t_ns: int, u: np.ndarray, frames: bool) -> None:
+        self.system.log_step(log, t_ns, u)
+        if self._ch_ctrl is not None:
+            st = self.controller.state()
+            st["t"] = t_ns * 1e-9
+            log.write(self._ch_ctrl, t_ns, st)
+        if frames:
+            log.write_frame_transforms(self._ch_tf, t_ns, self._frames.transforms())
+
+    # ------------------------------------------------------------------ run
+    def _check(self, t_expected: float) -> None:
+        d = self.data
+        # MuJoCo resets the data (time -> 0) on a bad acceleration instead of raising.
+        if d.time < t_expected - 1e-9 or not np.isfinite(self.system.state_vector()).all():
+            for i, w in enumerate(d.warning):
+                if w.number > 0:
+                    raise SimulationError(t_expected, _WARNING_NAMES.get(i, str(i)),
+                                          f"MuJoCo warning (info {w.lastinfo}); the state is not valid")
+            bad = [n for n, v in zip(self._state_names(), self.system.state_vector()) if not np.isfinite(v)]
+            raise SimulationError(t_expected, bad[0] if bad else "state", "non-finite value")
+
+    def _state_names(self):
+        names = getattr(self.system, "state_names", None)
+        return names if names is not None else [f"x{i}" for i in range(self.system.state_vector().size)]
+
+    def run(self, log_path: str | Path | None = None, *, duration: float | None = None,
+            progress=None, record_states: bool = False) -> RunResult:
+        """Run from the initial state; log to ``log_path`` (MCAP) if given.
+
+        Args:
+          log_path: MCAP file to write (parent directories are created), or None.
+          duration: simulated time, s (default: the scenario's).
+          progress: ``progress(t, duration)`` called about 100 times, or None.
+          record_states: keep ``system.state_vector()`` of every control step in the result.
+
+        Raises nothing for divergence or interruption: the result's ``status`` says, and the
+        log is finalised up to that point. (The CLI turns them into exit codes.)
+        """
+        from tsrsim import mcaplog
+
+        sc = self.scenario
+        duration = sc.duration_s if duration is None else float(duration)
+        n_steps = int(np.floor(duration / sc.control.period_s + 1e-9))
+        substeps = sc.substeps
+        m, d = self.model, self.data
+        system, controller = self.system, self.controller
+        self.system.reset()
+        controller.reset()
+        log = None
+        status, error = "completed", None
+        frame_every = max(1, int(round(1.0 / (sc.log.frame_rate_hz * sc.control.period_s))))
+        progress_every = max(1, n_steps // 100)
+        states = [] if record_states else None
+        t0_wall = time.perf_counter()
+        k = 0
+        u = np.zeros(len(system.actuator_names))
+        try:
+            with mcaplog.install_sigterm_handler(), self.external:
+                mujoco.mj_forward(m, d)
+                if log_path is not None:
+                    log_path = Path(log_path)
+                    log_path.parent.mkdir(parents=True, exist_ok=True)
+                    log = self._open_log(log_path)
+                dt_ns = int(round(sc.control.period_s * 1e9))
+                meas = system.measure(0.0)
+                for k in range(n_steps):
+                    t = k * sc.control.period_s
+                    u = system.apply(controller.step(t, meas))
+                    if log is not None:
+                        self._log_step(log, k * dt_ns, u, k % frame_every == 0)
+                    if states is not None:
+                        states.append(system.state_vector())
+                    mujoco.mj_step(m, d, substeps)
+                    mujoco.mj_forward(m, d)
+                    t_new = (k + 1) * sc.control.period_s
+                    self._check(t_new)
+                    meas = system.measure(t_new)
+                    if progress is not None and k % progress_every == 0:
+                        progress(t_new, duration)
+                k = n_steps
+                # The final state, with the last command shown as held.
+                if log is not None:
+                    self._log_step(log, n_steps * dt_ns, u, True)
+                if states is not None:
+                    states.append(system.state_vector())
+                for i, w in enumerate(d.warning):
+                    if w.number > 0:
+                        raise SimulationError(d.time, _WARNING_NAMES.get(i, str(i)), f"MuJoCo warning (info {w.lastinfo})")
+        except SimulationError as exc:
+            status, error = "diverged", exc
+        except (KeyboardInterrupt, mcaplog.Terminated):
+            status = "interrupted"
+        finally:
+            if log is not None:
+                log.close()
+        if progress is not None:
+            progress(k * sc.control.period_s, duration)
+        return RunResult(
+            scenario=sc, controller=sc.controller.name, status=status,
+            t_end=k * sc.control.period_s, n_control_steps=k,
+            wall_time_s=time.perf_counter() - t0_wall, log_path=Path(log_path) if log_path else None,
+            error=error, states=np.array(states) if states is not None else None,
+        )
+
+
+def run_scenario(scenario: Scenario, log_path=None, **kw) -> RunResult:
+    """Build and run ``scenario`` (library entry point used by the CLI)."""
+    return Simulation(scenario).run(log_path, **kw)

@@ -1,0 +1,195 @@
+"""The planar dual-arm free-floating robot holding a grasped target (SPEC 2).
+
+Model: ``models/dual_arm/scene.xml`` (robot in ``dual_arm.xml``). The scenario's target
+mass, inertia and grasp offset are applied to the model spec before compiling.
+
+Coordinates (all named in the MJCF):
+
+=====  ============  ==========================================  ======
+index  name          meaning                                      unit
+=====  ============  ==========================================  ======
+0      base_x        base centroid x in the orbital frame          m
+1      base_y        base centroid y                               m
+2      base_theta    base attitude about z                         rad
+3-5    a1, a2, a3    arm a joint angles (relative)                 rad
+6-8    b1, b2, b3    arm b joint angles (relative)                 rad
+=====  ============  ==========================================  ======
+
+Actuators: ``base_torque`` (N m, external, about z) and ``tau_a1..tau_b3`` (N m).
+Controlled coordinates q = (base_theta, a1, a2, a3, b1, b2, b3).
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from controllers.base import JointMeasurement
+from tsrsim.paths import models_dir
+from tsrsim.scenario import Scenario
+
+COORD_NAMES = ("base_theta", "a1", "a2", "a3", "b1", "b2", "b3")
+ALL_JOINTS = ("base_x", "base_y") + COORD_NAMES
+ACTUATOR_NAMES = ("base_torque", "tau_a1", "tau_a2", "tau_a3", "tau_b1", "tau_b2", "tau_b3")
+LINK3_TIP_M = 0.4  # joint 3 to arm a's tip along link 3 (a + b = 0.2 + 0.2 m)
+
+_INTEGRATORS = {
+    "RK4": mujoco.mjtIntegrator.mjINT_RK4,
+    "Euler": mujoco.mjtIntegrator.mjINT_EULER,
+    "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
+    "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
+}
+
+
+def build_spec(scenario: Scenario) -> mujoco.MjSpec:
+    """The dual-arm model spec with the scenario's target and physics options applied."""
+    spec = mujoco.MjSpec.from_file(str(models_dir() / "dual_arm" / "scene.xml"))
+    tgt = scenario.dual_arm.target
+    body = spec.body("target")
+    body.mass = tgt.mass_kg
+    # Planar: only I_zz acts; I_xx = I_yy = I_zz keeps the inertia physically valid.
+    body.inertia = [tgt.inertia_kg_m2] * 3
+    body.pos = [LINK3_TIP_M + tgt.b_t_m, 0.0, 0.0]
+    spec.option.timestep = scenario.physics.timestep_s
+    spec.option.integrator = _INTEGRATORS[scenario.physics.integrator]
+    return spec
+
+
+def compile_model(scenario: Scenario) -> tuple[mujoco.MjModel, str]:
+    """Compiled model and its XML (the exact model this run simulates)."""
+    spec = build_spec(scenario)
+    model = spec.compile()
+    return model, spec.to_xml()
+
+
+class DualArmSystem:
+    """The dual-arm robot + target as a simulated system (named access, measurements)."""
+
+    name = "dual_arm"
+    coord_names = COORD_NAMES
+    actuator_names = ACTUATOR_NAMES
+
+    def __init__(self, scenario: Scenario, model: mujoco.MjModel | None = None):
+        self.scenario = scenario
+        if model is None:
+            model, self.model_xml = compile_model(scenario)
+        else:
+            self.model_xml = None
+        self.model = model
+        self.data = mujoco.MjData(model)
+        m = model
+        jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ALL_JOINTS]
+        self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
+        self._dadr = np.array([m.jnt_dofadr[j] for j in jid])
+        self._q_idx = self._qadr[2:]
+        self._v_idx = self._dadr[2:]
+        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ACTUATOR_NAMES])
+        self.body_names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(m.nbody))
+        self.base_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
+        self.target_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")
+        self.total_mass = float(m.body_subtreemass[self.base_id])
+        lim = scenario.dual_arm.torque_limits
+        lo = np.full(len(ACTUATOR_NAMES), -np.inf)
+        if lim.base_N_m is not None:
+            lo[0] = -lim.base_N_m
+        if lim.joint_N_m is not None:
+            lo[1:] = -lim.joint_N_m
+        self.torque_limit = -lo  # +inf where unlimited
+        self._limited = bool(np.isfinite(self.torque_limit).any())
+        self._Mq = np.zeros(m.nv)
+        self.theta0 = 0.0
+
+    # ------------------------------------------------------------------ state
+    def initial_qpos_qvel(self) -> tuple[np.ndarray, np.ndarray]:
+        """qpos, qvel of SPEC 2.2 / Table 3 (base velocity for zero linear momentum)."""
+        ini = self.scenario.dual_arm.initial
+        m = self.model
+        qpos = m.qpos0.copy()
+        qvel = np.zeros(m.nv)
+        angles = (ini.base_theta_rad,) + tuple(math.radians(a) for a in ini.arm_a_deg + ini.arm_b_deg)
+        rates = (ini.base_rate_rad_s,) + ini.arm_a_rate_rad_s + ini.arm_b_rate_rad_s
+        qpos[self._qadr[0]] = qpos[self._qadr[1]] = 0.0
+        qpos[self._q_idx] = angles
+        qvel[self._v_idx] = rates
+        if ini.zero_linear_momentum:
+            # P = M_tot * Jc qvel; Jc's base_x/base_y columns are the identity, so the base
+            # velocity that zeroes P is -Jc[:, rest] qvel[rest].
+            d = mujoco.MjData(m)
+            d.qpos[:] = qpos
+            mujoco.mj_forward(m, d)
+            jac = np.zeros((3, m.nv))
+            mujoco.mj_jacSubtreeCom(m, d, jac, self.base_id)
+            vxy = -(jac[:2] @ qvel)
+            qvel[self._dadr[0]], qvel[self._dadr[1]] = vxy
+        return qpos, qvel
+
+    def reset(self) -> None:
+        d = self.data
+        mujoco.mj_resetData(self.model, d)
+        d.qpos[:], d.qvel[:] = self.initial_qpos_qvel()
+        self.theta0 = float(d.qpos[self._qadr[2]])
+        mujoco.mj_forward(self.model, d)
+
+    # ------------------------------------------------------------ measurement
+    def measure(self, t: float) -> JointMeasurement:
+        d = self.data
+        return JointMeasurement(
+            t=t, q=d.qpos[self._q_idx].copy(), qd=d.qvel[self._v_idx].copy(),
+            qdd=d.qacc[self._v_idx].copy(), names=COORD_NAMES,
+        )
+
+    def apply(self, command: np.ndarray) -> np.ndarray:
+        """Write the actuator command (saturated at the torque limits); returns it."""
+        u = np.asarray(command, dtype=float)
+        if u.shape != (len(ACTUATOR_NAMES),):
+            raise ValueError(f"command: expected shape ({len(ACTUATOR_NAMES)},), got {u.shape}")
+        if self._limited:
+            u = np.clip(u, -self.torque_limit, self.torque_limit)
+        self.data.ctrl[self._act] = u
+        return u
+
+    def diagnostics(self) -> dict:
+        """Compound-system momentum (about its CoM) and energy, from the current forward pass."""
+        m, d = self.model, self.data
+        mujoco.mj_subtreeVel(m, d)
+        P = self.total_mass * d.subtree_linvel[self.base_id]
+        L = d.subtree_angmom[self.base_id]
+        mujoco.mj_mulM(m, d, self._Mq, d.qvel)
+        ke = 0.5 * float(d.qvel @ self._Mq)
+        return {
+            "P": P.tolist(),
+            "L": L.tolist(),
+            "L_z": float(L[2]),
+            "kinetic_energy": ke,
+            "target_rate": float(d.cvel[self.target_id, 2]),
+            "base_attitude_error": float(d.qpos[self._qadr[2]] - self.theta0),
+            "com": d.subtree_com[self.base_id].tolist(),
+        }
+
+    # -------------------------------------------------------------------- log
+    def log_channels(self, log) -> None:
+        from tsrsim import schemas
+
+        self._ch_state = log.channel("/dual_arm/state", "tsrsim.DualArmState", schemas.named_state_schema(ALL_JOINTS))
+        self._ch_cmd = log.channel("/dual_arm/command", "tsrsim.Command", schemas.named_command_schema(ACTUATOR_NAMES))
+        self._ch_diag = log.channel("/dual_arm/momentum", "tsrsim.Momentum", schemas.MOMENTUM_SCHEMA)
+
+    def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
+        d = self.data
+        q = d.qpos[self._qadr].tolist()
+        v = d.qvel[self._dadr].tolist()
+        log.write(self._ch_state, t_ns, {
+            "t": t_ns * 1e-9,
+            "q": dict(zip(ALL_JOINTS, q)),
+            "qd": dict(zip(ALL_JOINTS, v)),
+        })
+        log.write(self._ch_cmd, t_ns, {"t": t_ns * 1e-9, "u": dict(zip(ACTUATOR_NAMES, command.tolist()))})
+        diag = self.diagnostics()
+        diag["t"] = t_ns * 1e-9
+        log.write(self._ch_diag, t_ns, diag)
+
+    def state_vector(self) -> np.ndarray:
+        """(qpos, qvel) of the named joints, for divergence checks and replay."""
+        d = self.data
+        return np.concatenate([d.qpos[self._qadr], d.qvel[self._dadr]])
