@@ -67,6 +67,8 @@ class DualArmSystem:
     """The dual-arm robot + target as a simulated system (named access, measurements)."""
 
     name = "dual_arm"
+    state_topic = "/dual_arm/state"
+    state_names = tuple(f"q.{n}" for n in ALL_JOINTS) + tuple(f"qd.{n}" for n in ALL_JOINTS)
     coord_names = COORD_NAMES
     actuator_names = ACTUATOR_NAMES
 

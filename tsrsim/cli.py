@@ -1,0 +1,223 @@
+"""``tsrsim`` command line: a thin shell over the library API.
+
+Exit codes: 0 success; 1 a simulation failure (divergence; the log is finalised up to
+that point); 2 bad input (scenario, controller, log) with one clear message;
+130 interrupted (Ctrl-C / SIGTERM; the log is finalised).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from tsrsim.errors import TsrsimError
+
+EXIT_OK, EXIT_SIM, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
+
+
+class _Parser(argparse.ArgumentParser):
+    def error(self, message):  # argparse's own exit code is 2 as well; keep one line
+        self.print_usage(sys.stderr)
+        print(f"tsrsim: error: {message}", file=sys.stderr)
+        raise SystemExit(EXIT_INPUT)
+
+
+def _default_log_path(sc) -> Path:
+    return Path("runs") / f"{sc.name}_{sc.controller.name}.mcap"
+
+
+def _load(args):
+    from tsrsim.scenario import load_scenario
+
+    overrides = list(args.set or [])
+    if getattr(args, "controller", None):
+        overrides.append(f"controller.name={args.controller}")
+        overrides.append("controller.params={}")  # another law's params would not apply
+    if getattr(args, "duration", None) is not None:
+        overrides.append(f"duration_s={args.duration}")
+    return load_scenario(args.scenario, overrides)
+
+
+def _progress_bar(duration):
+    if not sys.stderr.isatty():
+        return None, lambda: None
+    from tqdm import tqdm
+
+    bar = tqdm(total=round(duration, 3), unit="sim s", file=sys.stderr, leave=False,
+               bar_format="{l_bar}{bar}| {n:.1f}/{total:.1f} s [{elapsed}<{remaining}]")
+
+    def update(t, total):
+        bar.n = round(min(t, total), 3)
+        bar.refresh()
+
+    return update, bar.close
+
+
+def cmd_run(args) -> int:
+    from tsrsim.sim import Simulation
+    from tsrsim.summary import format_table, summarize
+
+    sc = _load(args)
+    out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
+    sim = Simulation(sc)
+    progress, close = _progress_bar(sc.duration_s)
+    try:
+        result = sim.run(out if sc.log.enabled else None, progress=progress)
+    finally:
+        close()
+    print(f"scenario {sc.name} | controller {sc.controller.name} | {result.status} at t = {result.t_end:.3f} s "
+          f"| {result.n_control_steps} control steps in {result.wall_time_s:.2f} s wall "
+          f"({result.realtime_factor:.0f}x real time)")
+    if result.log_path is not None:
+        print(f"log: {result.log_path}")
+        if not args.quiet:
+            print(format_table(summarize(result.log_path)))
+    if result.status == "diverged":
+        print(f"tsrsim: {result.error}", file=sys.stderr)
+        return EXIT_SIM
+    if result.status == "interrupted":
+        print(f"tsrsim: interrupted at t = {result.t_end:.3f} s; the log is complete up to there", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    return EXIT_OK
+
+
+def cmd_summary(args) -> int:
+    from tsrsim.summary import format_table, summarize
+
+    metrics = summarize(args.log)
+    print(json.dumps(metrics, indent=2) if args.json else format_table(metrics))
+    return EXIT_OK
+
+
+def cmd_replay(args) -> int:
+    from tsrsim.replay import replay
+
+    rep = replay(args.log, verify=args.verify)
+    if args.json:
+        print(json.dumps(rep, indent=2))
+    else:
+        print(f"replayed {rep['scenario']} from {rep['log']}: {rep['steps_compared']} steps, "
+              f"largest state difference {rep['max_abs_state_diff']:.3g}")
+    if args.verify and args.tolerance is not None and not rep["max_abs_state_diff"] <= args.tolerance:
+        print(f"tsrsim: replay differs by {rep['max_abs_state_diff']:.3g} > tolerance {args.tolerance:g}", file=sys.stderr)
+        return EXIT_SIM
+    return EXIT_OK
+
+
+def cmd_validate(args) -> int:
+    from tsrsim.config import describe
+    from tsrsim.scenario import Scenario
+
+    if args.keys:
+        for key, tp, default, doc in describe(Scenario):
+            print(f"{key:<42} {tp:<28} {default!s:<14} {doc}")
+        return EXIT_OK
+    if not args.scenario:
+        raise TsrsimError("validate: give a SCENARIO (or --keys)")
+    sc = _load(args)
+    # Build the simulation too: controller params are validated by the controller.
+    from tsrsim.sim import Simulation
+
+    Simulation(sc)
+    print(f"{args.scenario}: valid ({sc.system}, controller {sc.controller.name}, {sc.duration_s:g} s, "
+          f"dt {sc.physics.timestep_s:g} s x {sc.substeps} per control period)")
+    return EXIT_OK
+
+
+def cmd_list(args) -> int:
+    import controllers
+    from tsrsim.paths import bundled_scenarios, models_dir
+    from tsrsim.scenario import load_scenario
+
+    print("scenarios:")
+    for name, path in bundled_scenarios().items():
+        try:
+            desc = load_scenario(path).description
+        except TsrsimError as exc:
+            desc = f"(invalid: {exc})"
+        print(f"  {name:<24} {desc}")
+    print("controllers:")
+    for name, summ in controllers.available().items():
+        print(f"  {name:<24} {summ}")
+    print("models:")
+    for p in sorted(models_dir().glob("*/scene.xml")):
+        print(f"  {p.parent.name:<24} {p}")
+    return EXIT_OK
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = _Parser(prog="tsrsim", description="MuJoCo testbed for space-robot capture and detumble control")
+    from tsrsim import __version__
+
+    p.add_argument("--version", action="version", version=f"tsrsim {__version__}")
+    sub = p.add_subparsers(dest="command", required=True, parser_class=_Parser)
+
+    r = sub.add_parser("run", help="run a scenario, log it to MCAP, print a summary")
+    r.add_argument("scenario", help="scenario file or bundled name (tsrsim list)")
+    r.add_argument("--out", help="MCAP log path (default runs/<scenario>_<controller>.mcap)")
+    r.add_argument("--duration", type=float, help="simulated time, s")
+    r.add_argument("--controller", help="controller name (its scenario params are dropped)")
+    r.add_argument("--set", action="append", metavar="KEY=VALUE", help="override a scenario key (repeatable)")
+    r.add_argument("--quiet", action="store_true", help="no summary table")
+    r.set_defaults(fn=cmd_run)
+
+    s = sub.add_parser("summary", help="metrics recomputed from a log")
+    s.add_argument("log")
+    s.add_argument("--json", action="store_true")
+    s.set_defaults(fn=cmd_summary)
+
+    rp = sub.add_parser("replay", help="re-simulate a log from what it embeds")
+    rp.add_argument("log")
+    rp.add_argument("--verify", action="store_true", help="compare with the logged states")
+    rp.add_argument("--tolerance", type=float, default=None, help="exit 1 if the difference exceeds this")
+    rp.add_argument("--json", action="store_true")
+    rp.set_defaults(fn=cmd_replay)
+
+    v = sub.add_parser("validate", help="check a scenario (and its controller params)")
+    v.add_argument("scenario", nargs="?")
+    v.add_argument("--set", action="append", metavar="KEY=VALUE")
+    v.add_argument("--controller")
+    v.add_argument("--keys", action="store_true", help="list every scenario key with type, default and doc")
+    v.set_defaults(fn=cmd_validate)
+
+    ls = sub.add_parser("list", help="bundled scenarios, controllers and models")
+    ls.set_defaults(fn=cmd_list)
+
+    _add_plugins(sub)
+    return p
+
+
+def _add_plugins(sub) -> None:
+    """Commands defined by other modules (plot, compare, results)."""
+    import importlib
+
+    for mod in ("tsrsim.plotting", "tsrsim.compare", "tsrsim.results"):
+        try:
+            m = importlib.import_module(mod)
+        except ModuleNotFoundError as exc:
+            if exc.name != mod:
+                raise
+            continue
+        m.add_cli(sub)
+
+
+def main(argv=None) -> int:
+    os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        return int(args.fn(args) or 0)
+    except TsrsimError as exc:
+        print(f"tsrsim: {exc}", file=sys.stderr)
+        return exc.exit_code
+    except KeyboardInterrupt:
+        print("tsrsim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
+    except BrokenPipeError:
+        return EXIT_OK
+
+
+if __name__ == "__main__":
+    sys.exit(main())

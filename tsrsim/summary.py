@@ -1,0 +1,78 @@
+"""Run metrics recomputed from an MCAP log alone (``tsrsim summary``)."""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from tsrsim.errors import LogError
+from tsrsim.mcaplog import LogContents, read_log
+
+
+def _need(log: LogContents, topic: str) -> list:
+    msgs = log.messages.get(topic)
+    if not msgs:
+        raise LogError(f"{log.path}: no messages on '{topic}'; not a complete tsrsim log of this system")
+    return msgs
+
+
+def dual_arm_metrics(log: LogContents) -> dict:
+    """Momentum, energy, target spin and base attitude metrics of a dual-arm run."""
+    mom = _need(log, "/dual_arm/momentum")
+    t = np.array([m["t"] for _, m in mom])
+    P = np.array([m["P"] for _, m in mom], dtype=float)
+    Lz = np.array([m["L_z"] for _, m in mom], dtype=float)
+    L = np.array([m["L"] for _, m in mom], dtype=float)
+    ke = np.array([m["kinetic_energy"] for _, m in mom], dtype=float)
+    rate = np.array([m["target_rate"] for _, m in mom], dtype=float)
+    att = np.array([m["base_attitude_error"] for _, m in mom], dtype=float)
+    out = {
+        "duration_s": float(t[-1] - t[0]),
+        "angular_momentum_initial": float(Lz[0]),
+        "angular_momentum_final": float(Lz[-1]),
+        "angular_momentum_norm_final": float(np.linalg.norm(L[-1])),
+        "linear_momentum_drift": float(np.max(np.linalg.norm(P - P[0], axis=1))),
+        "energy_initial_J": float(ke[0]),
+        "energy_final_J": float(ke[-1]),
+        "energy_drift_rel": float(np.max(np.abs(ke - ke[0])) / abs(ke[0])) if ke[0] else float("nan"),
+        "target_rate_initial": float(rate[0]),
+        "target_rate_final": float(rate[-1]),
+        "base_attitude_error_final": float(abs(att[-1])),
+        "base_attitude_error_max": float(np.max(np.abs(att))),
+        "momentum_reduction": float(1.0 - abs(Lz[-1]) / abs(Lz[0])) if Lz[0] else float("nan"),
+    }
+    return out
+
+
+_SYSTEM_METRICS = {"dual_arm": dual_arm_metrics}
+
+
+def summarize(path) -> dict:
+    """Metrics of the run logged in ``path`` (a dict of JSON-ready values)."""
+    log = read_log(path)
+    meta = log.metadata.get("tsrsim")
+    if meta is None:
+        raise LogError(f"{path}: no 'tsrsim' metadata record; not a tsrsim log")
+    system = meta.get("system")
+    fn = _SYSTEM_METRICS.get(system)
+    if fn is None:
+        raise LogError(f"{path}: unknown system {system!r} in metadata")
+    out = {"scenario": meta.get("scenario"), "system": system, "controller": meta.get("controller"),
+           "truncated": log.truncated}
+    out.update(fn(log))
+    return {k: (None if isinstance(v, float) and not math.isfinite(v) else v) for k, v in out.items()}
+
+
+def format_table(metrics: dict) -> str:
+    """A two-column plain-text table of ``metrics``."""
+    rows = []
+    for k, v in metrics.items():
+        if isinstance(v, float):
+            s = f"{v:.6g}"
+        elif isinstance(v, dict):
+            s = ", ".join(f"{a}={b:.4g}" if isinstance(b, float) else f"{a}={b}" for a, b in v.items())
+        else:
+            s = str(v)
+        rows.append((k, s))
+    w = max(len(k) for k, _ in rows)
+    return "\n".join(f"{k:<{w}}  {s}" for k, s in rows)
