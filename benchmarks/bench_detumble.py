@@ -1,0 +1,80 @@
+"""Speed of the detumble scenario: full loop vs a bare mj_step loop, in one run.
+
+    python benchmarks/bench_detumble.py [--duration 30] [--controller none] [--repeat 3]
+
+Prints simulated seconds per wall second of
+
+* the bare loop: ``mj_step`` on the same compiled model, one call per physics step;
+* the full loop: ``Simulation.run`` (controller + orbital forces + measurement + MCAP log);
+
+and their ratio. Both run in this process, alternately, best of ``--repeat``.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import mujoco
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from tsrsim.scenario import load_scenario  # noqa: E402
+from tsrsim.sim import Simulation  # noqa: E402
+
+
+def bare_loop(model, qpos, qvel, n_steps) -> float:
+    data = mujoco.MjData(model)
+    data.qpos[:], data.qvel[:] = qpos, qvel
+    t0 = time.perf_counter()
+    for _ in range(n_steps):
+        mujoco.mj_step(model, data)
+    return time.perf_counter() - t0
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--scenario", default="detumble")
+    ap.add_argument("--duration", type=float, default=30.0)
+    ap.add_argument("--controller", default="none")
+    ap.add_argument("--orbit", choices=("on", "off"), default="on")
+    ap.add_argument("--log", choices=("on", "off"), default="on")
+    ap.add_argument("--repeat", type=int, default=3)
+    args = ap.parse_args(argv)
+    overrides = [f"duration_s={args.duration}", f"controller.name={args.controller}",
+                 f"orbit.enabled={'true' if args.orbit == 'on' else 'false'}"]
+    if args.controller not in ("tde_asmc", "tde"):
+        overrides.append("controller.params={}")
+    sc = load_scenario(args.scenario, overrides)
+    sim = Simulation(sc)
+    sim.system.reset()
+    qpos, qvel = sim.data.qpos.copy(), sim.data.qvel.copy()
+    n_phys = sc.n_control_steps * sc.substeps
+    best_bare = best_full = float("inf")
+    with tempfile.TemporaryDirectory() as tmp:
+        log_path = os.path.join(tmp, "bench.mcap") if args.log == "on" else None
+        sim.run(log_path, duration=min(1.0, sc.duration_s))  # warm-up (JIT, caches)
+        for _ in range(args.repeat):
+            best_bare = min(best_bare, bare_loop(sim.model, qpos, qvel, n_phys))
+            res = sim.run(log_path, duration=sc.duration_s)
+            assert res.status == "completed", res.status
+            best_full = min(best_full, res.wall_time_s)
+        size = os.path.getsize(log_path) if log_path else 0
+    print(f"scenario {sc.name}: {sc.duration_s:g} s simulated, dt {sc.physics.timestep_s:g} s "
+          f"({sc.physics.integrator}), {n_phys} physics steps, controller {sc.controller.name}, "
+          f"orbit {args.orbit}, log {args.log}")
+    print(f"  bare mj_step loop : {sc.duration_s / best_bare:10.1f} sim s / wall s "
+          f"({best_bare / n_phys * 1e6:.2f} us/step)")
+    print(f"  full loop         : {sc.duration_s / best_full:10.1f} sim s / wall s "
+          f"({best_full / n_phys * 1e6:.2f} us/step)")
+    print(f"  ratio full / bare : {best_full / best_bare:10.2f}")
+    if size:
+        print(f"  log size          : {size / 1e6:.2f} MB")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
