@@ -1,0 +1,216 @@
+"""TDE + adaptive sliding-mode control, the seed's controller (seed eq. 10-12, SPEC 2.3).
+
+The TDE part is :class:`controllers.tde.TDEController`; this module adds the switching term
+``H_bar K_l(t) sgn_delta(s)`` with its adaptive gains.
+"""
+from __future__ import annotations
+
+from dataclasses import dataclass
+from functools import cached_property
+from typing import Any, Mapping
+
+import numpy as np
+
+from controllers import ControllerContext, register
+from controllers.tde import (
+    N_COORDS,
+    SEED_BETA,
+    SEED_H_BAR,
+    SEED_K_LAMBDA,
+    TDEController,
+    TDEGains,
+    scalar_field,
+    vector_field,
+    check_dual_arm_context,
+    desired_from_context,
+    pop_detumble_time,
+    reject_unknown_keys,
+)
+
+__all__ = [
+    "GAIN_SETS",
+    "TDEASMCController",
+    "TDEASMCGains",
+    "adaptive_gain_rate",
+    "sat_signum",
+]
+
+# Seed section 5.1 as read in SPEC 2.3 (axis order base_theta, a1, a2, a3, b1, b2, b3).
+SEED_DELTA = 0.001  # boundary-layer width, rad/s
+SEED_EPS = (0.12,) + (0.08,) * 6  # band of the adaptive law, rad/s
+SEED_PHI = (1.004,) + (360.0,) * 3 + (300.0,) * 3  # while k > 0
+SEED_ALPHA = (0.005,) + (30.5,) * 6  # while k > 0
+SEED_PHI0 = (1.004,) + (0.001,) * 3 + (0.005,) * 3  # at k = 0
+SEED_ALPHA0 = (0.005,) + (0.005,) * 3 + (0.001,) * 3  # at k = 0
+
+#: Named parameter sets (same keys as TDEASMCGains). Explicit params override a set's values.
+GAIN_SETS: dict[str, dict[str, Any]] = {
+    "seed": {
+        "H_bar": SEED_H_BAR,
+        "K_lambda": SEED_K_LAMBDA,
+        "beta": SEED_BETA,
+        "delta": SEED_DELTA,
+        "eps": SEED_EPS,
+        "phi": SEED_PHI,
+        "alpha": SEED_ALPHA,
+        "phi0": SEED_PHI0,
+        "alpha0": SEED_ALPHA0,
+    },
+}
+# "tuned" = the seed set with the entries changed after running the MuJoCo plant; none yet.
+# Put each changed key here, with a comment saying why (SPEC 2.3: keep both sets).
+_TUNED_OVERRIDES: dict[str, Any] = {}
+GAIN_SETS["tuned"] = {**GAIN_SETS["seed"], **_TUNED_OVERRIDES}
+
+# |s_i| is floored at this (rad/s) in the 1/|s_i| branch so that the rate stays finite; any
+# rate below -k_i/L empties the gain within one period, so the floor changes nothing else.
+_S_FLOOR = 1e-12
+
+
+@dataclass(frozen=True, eq=False)
+class TDEASMCGains(TDEGains):
+    """TDE gains plus the switching and adaptive-law parameters; defaults = the seed set."""
+
+    delta: float = scalar_field(SEED_DELTA, doc="boundary-layer width of sgn_delta, rad/s")
+    eps: np.ndarray = vector_field(SEED_EPS, doc="adaptive-law band: k grows while |s| >= eps, rad/s")
+    phi: np.ndarray = vector_field(SEED_PHI, doc="adaptation gain while k > 0")
+    alpha: np.ndarray = vector_field(SEED_ALPHA, doc="adaptation scale while k > 0, rad/s")
+    phi0: np.ndarray = vector_field(SEED_PHI0, doc="adaptation gain at k = 0")
+    alpha0: np.ndarray = vector_field(SEED_ALPHA0, doc="adaptation scale at k = 0, rad/s")
+    k0: np.ndarray = vector_field((0.0,) * N_COORDS, bound="nonnegative", doc="initial switching gains, rad/s^2")
+
+    @classmethod
+    def from_params(cls, params: Mapping[str, Any]):
+        """Gains from ``params``: ``gain_set`` ("seed" | "tuned", default "seed") picks the
+        base values, every other key overrides that set's value. ValueError names bad keys."""
+        params = dict(params)
+        name = params.pop("gain_set", "seed")
+        if name not in GAIN_SETS:
+            raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, GAIN_SETS))}, found {name!r}")
+        reject_unknown_keys(params, cls.keys() + ("gain_set",))
+        return super().from_params({**GAIN_SETS[name], **params})
+
+    # Constant products of the adaptive law (cached on the frozen instance).
+    @cached_property
+    def _phi_over_alpha(self) -> np.ndarray:
+        return self.phi / self.alpha
+
+    @cached_property
+    def _minus_phi_alpha(self) -> np.ndarray:
+        return -self.phi * self.alpha
+
+    @cached_property
+    def _phi0_over_alpha0(self) -> np.ndarray:
+        return self.phi0 / self.alpha0
+
+
+def sat_signum(s: np.ndarray, delta: float, out: np.ndarray | None = None) -> np.ndarray:
+    """Boundary-layer signum (seed eq. 11, SPEC reading): sat(s_i / delta), in [-1, 1]."""
+    out = np.multiply(s, 1.0 / delta, out=out)
+    np.minimum(out, 1.0, out=out)  # (np.clip costs several times more for 7 numbers)
+    return np.maximum(out, -1.0, out=out)
+
+
+def adaptive_gain_rate(k: np.ndarray, s: np.ndarray, gains: TDEASMCGains, out: np.ndarray | None = None) -> np.ndarray:
+    r"""The adaptive law (seed eq. 12 as read in SPEC 2.3): dk_i/dt per axis.
+
+    .. math::
+
+        \theta_i = \operatorname{sign}(|s_i| - \varepsilon_i)\ (+1 \text{ at } |s_i| = \varepsilon_i),
+        \qquad
+        \dot k_i = \begin{cases}
+            \varphi_i\,(|s_i|/\alpha_i)^{\theta_i}\,\theta_i & k_i > 0 \\
+            \varphi_{0,i}\,|s_i| / \alpha_{0,i} & k_i = 0
+        \end{cases}
+
+    i.e. for k_i > 0: ``+phi |s|/alpha`` outside the band (|s_i| >= eps_i), ``-phi alpha/|s|``
+    inside; at k_i = 0 (``k_i <= 0`` is read as 0): ``+phi0 |s|/alpha0`` (never negative).
+    theta is per axis (SPEC), not the seed's infinity norm of s. In the ``1/|s|`` branch
+    |s_i| is floored at 1e-12 rad/s to keep the rate finite.
+
+    Args:
+      k: current switching gains (rad/s^2), shape (n,).
+      s: sliding variables (rad/s), shape (n,).
+      gains: eps, phi, alpha, phi0, alpha0.
+      out: optional array for the result (not ``k`` or ``s`` themselves).
+    Returns:
+      dk/dt (rad/s^3), shape (n,).
+    """
+    # Branch-free (every rule evaluated, then selected): cheaper than testing masks here.
+    abs_s = np.abs(s)
+    scratch = np.maximum(abs_s, _S_FLOOR)
+    out = np.multiply(gains._phi_over_alpha, abs_s, out=out)  # k > 0, theta = +1
+    np.divide(gains._minus_phi_alpha, scratch, out=scratch)  # k > 0, theta = -1
+    np.copyto(out, scratch, where=abs_s < gains.eps)
+    np.multiply(gains._phi0_over_alpha0, abs_s, out=scratch)  # k = 0
+    np.copyto(out, scratch, where=k <= 0.0)
+    return out
+
+
+class TDEASMCController(TDEController):
+    r"""TDE + adaptive sliding mode (seed eq. 10-12, SPEC 2.3).
+
+    .. math::
+
+        \tau(t) = \tau(t-L) - \bar H \ddot q(t-L)
+                  + \bar H\,\big(\ddot q_d + K_\lambda \dot e + \beta s
+                  + K_l(t)\,\mathrm{sgn}_\delta(s)\big)                           && (10) \\
+        \mathrm{sgn}_\delta(s_i) = \mathrm{sat}(s_i/\delta)                      && (11)
+
+    with :math:`K_l = \mathrm{diag}(k_1..k_7)` adapted by :func:`adaptive_gain_rate` (12).
+    Everything of :class:`~controllers.tde.TDEController` holds (e, s, the pairing of
+    tau(t-L) with qdd(t-L), the first step).
+
+    **Gain integration** (explicit state ``k``, starting at ``k0``, default 0): the command at
+    :math:`t_j` uses :math:`k_j`; the rate :math:`\dot k_j` = eq. (12) at :math:`(k_j, s_j)`;
+    at the next step :math:`k_{j+1} = \max(k_j + L\,\dot k_j,\ 0)` (explicit Euler over
+    one control period, then clipped so no gain goes below 0; a clipped gain is exactly 0,
+    so its next rate uses the k = 0 rule).
+    """
+
+    name = "tde_asmc"
+
+    def __init__(self, gains: TDEASMCGains, desired, control_dt: float, n: int = N_COORDS):
+        if not isinstance(gains, TDEASMCGains):
+            raise TypeError(f"gains: expected TDEASMCGains, found {type(gains).__name__}")
+        self._k = np.zeros(n)
+        self._kdot = np.zeros(n)
+        self._sgn = np.zeros(n)
+        self._switch = np.zeros(n)
+        super().__init__(gains, desired, control_dt, n)
+
+    def reset(self) -> None:
+        """Forget the TDE history; switching gains back to ``k0``."""
+        super().reset()
+        self._k[:] = self.gains.k0
+        self._kdot.fill(0.0)
+        self._sgn.fill(0.0)
+
+    def state(self) -> dict[str, np.ndarray]:
+        """TDE state plus k (gains used in the last command), k_dot and sgn_delta(s)."""
+        out = super().state()
+        out["k"] = self._k.copy()
+        out["k_dot"] = self._kdot.copy()
+        out["sgn_delta"] = self._sgn.copy()
+        return out
+
+    def _add_robust_term(self, s: np.ndarray, v: np.ndarray) -> None:
+        k = self._k
+        if self._has_history:  # advance k over the period just ended
+            np.multiply(self._kdot, self.control_dt, out=self._switch)
+            k += self._switch
+            np.maximum(k, 0.0, out=k)
+        sat_signum(s, self.gains.delta, out=self._sgn)
+        np.multiply(k, self._sgn, out=self._switch)
+        v += self._switch
+        adaptive_gain_rate(k, s, self.gains, out=self._kdot)
+
+
+@register("tde_asmc", systems=("dual_arm",), summary="TDE + adaptive sliding mode, the seed's law (eq. 10-12)")
+def _make(context: ControllerContext) -> TDEASMCController:
+    check_dual_arm_context(context, "tde_asmc")
+    params = dict(context.params or {})
+    reject_unknown_keys(params, TDEASMCGains.keys() + ("gain_set", "T_d"))
+    T_d = pop_detumble_time(params)
+    gains = TDEASMCGains.from_params(params)
+    return TDEASMCController(gains, desired_from_context(context, T_d), context.control_dt, N_COORDS)
