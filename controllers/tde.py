@@ -30,6 +30,8 @@ COORD_NAMES = ("base_theta", "a1", "a2", "a3", "b1", "b2", "b3")
 N_COORDS = len(COORD_NAMES)
 #: where qdd(t-L) comes from: backward difference of measured rates, or the simulator's qacc
 ACCELERATION_MODES = ("finite_difference", "exact")
+#: how the constant inertia estimate H_bar is formed
+INERTIA_ESTIMATES = ("diagonal", "nominal_model")
 #: detumble time of the desired motion, s (SPEC 2.3)
 DEFAULT_T_D = 15.0
 
@@ -37,6 +39,22 @@ DEFAULT_T_D = 15.0
 SEED_H_BAR = (1.05, 0.02, 0.02, 0.02, 0.36, 0.36, 0.36)  # kg m^2 (base), kg m^2 (joints)
 SEED_K_LAMBDA = tuple(1e-3 * v for v in (3.2, 1.5, 0.9, 0.3, 8.0, 4.8, 1.6))  # 1/s
 SEED_BETA = tuple(1e-3 * v for v in (0.5, 0.06, 0.04, 0.01, 0.06, 0.04, 0.01))  # 1/s
+
+
+#: Changes of the "tuned" parameter set from the seed's printed values (see
+#: controllers.tde_asmc and docs/decisions.md): a full-matrix inertia estimate.
+TUNED_INERTIA = {"inertia_estimate": "nominal_model", "H_bar_scale": 0.05}
+#: parameter sets of the TDE law; "tuned" is the default (the seed set diverges in our model)
+TDE_GAIN_SETS = {"seed": {}, "tuned": dict(TUNED_INERTIA)}
+DEFAULT_GAIN_SET = "tuned"
+
+
+def pop_gain_set(params: dict[str, Any], sets: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """Remove ``gain_set`` from ``params``; return that set's values (ValueError if unknown)."""
+    name = params.pop("gain_set", DEFAULT_GAIN_SET)
+    if name not in sets:
+        raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, sets))}, found {name!r}")
+    return dict(sets[name])
 
 
 # ----------------------------------------------------------------------------- validation
@@ -127,6 +145,14 @@ class TDEGains:
         default="finite_difference",
         metadata={"kind": "choice", "choices": ACCELERATION_MODES, "doc": "source of qdd(t-L)"},
     )
+    inertia_estimate: str = field(
+        default="diagonal",
+        metadata={"kind": "choice", "choices": INERTIA_ESTIMATES,
+                  "doc": "diagonal: H_bar as given; nominal_model: H_bar_scale x the robot's effective "
+                         "inertia with the NOMINAL target at the grasp configuration (a full matrix)"},
+    )
+    H_bar_scale: float = scalar_field(1.0, doc="scale c of the nominal_model estimate (stability needs "
+                                                "||I - M^-1 c M_nom|| < 1 over the motion)")
 
     def __post_init__(self):
         for f in fields(self):
@@ -218,7 +244,8 @@ class TDEController:
 
     name = "tde"
 
-    def __init__(self, gains: TDEGains, desired, control_dt: float, n: int = N_COORDS):
+    def __init__(self, gains: TDEGains, desired, control_dt: float, n: int = N_COORDS,
+                 H_matrix: np.ndarray | None = None):
         if not isinstance(gains, TDEGains):
             raise TypeError(f"gains: expected TDEGains, found {type(gains).__name__}")
         L = float(control_dt)
@@ -232,7 +259,16 @@ class TDEController:
         self.n = n
         self._evaluate_into = getattr(desired, "evaluate_into", None)
         self._exact = gains.acceleration == "exact"
-        self._H = gains.H_bar
+        if H_matrix is not None:
+            H_matrix = np.array(H_matrix, dtype=float)
+            if H_matrix.shape != (n, n) or not np.isfinite(H_matrix).all():
+                raise ValueError(f"H_matrix: expected a finite ({n}, {n}) matrix, found shape {H_matrix.shape}")
+            H_matrix.setflags(write=False)
+            self._H = H_matrix
+            self._Hmul = lambda x, out, H=H_matrix: np.dot(H, x, out=out)
+        else:
+            self._H = gains.H_bar
+            self._Hmul = lambda x, out, H=gains.H_bar: np.multiply(H, x, out=out)
         self._K_lambda = gains.K_lambda
         self._beta = gains.beta
         self._shape = (n,)
@@ -328,9 +364,9 @@ class TDEController:
         self._add_robust_term(s, v)
 
         Gamma_hat = self._Gamma_hat
-        np.multiply(self._H, qdd_prev, out=Gamma_hat)
+        self._Hmul(qdd_prev, Gamma_hat)
         np.subtract(tau_prev, Gamma_hat, out=Gamma_hat)  # (7)
-        np.multiply(self._H, v, out=tau_prev)
+        self._Hmul(v, tau_prev)
         tau_prev += Gamma_hat  # (8); tau_prev now holds tau(t) for the next step
 
         self._qd_prev[:] = qd
@@ -375,6 +411,16 @@ def check_dual_arm_context(context: ControllerContext, controller: str) -> None:
             raise ValueError(f"controller {controller!r}: initial.{key}: expected shape ({N_COORDS},), found {shape}")
 
 
+def inertia_matrix_from_context(context: ControllerContext, gains: TDEGains) -> np.ndarray | None:
+    """The full H_bar of ``inertia_estimate="nominal_model"`` (None for ``diagonal``)."""
+    if gains.inertia_estimate == "diagonal":
+        return None
+    M = context.extra.get("effective_inertia_nominal")
+    if M is None:
+        raise ValueError("'inertia_estimate': nominal_model needs the system's effective_inertia_nominal")
+    return gains.H_bar_scale * np.asarray(M, dtype=float)
+
+
 def desired_from_context(context: ControllerContext, T_d: float) -> QuinticRateDecay:
     """SPEC 2.3 desired motion: the initial rates decay to zero over ``T_d`` seconds."""
     return QuinticRateDecay(context.initial.q, context.initial.qd, T_d)
@@ -384,7 +430,9 @@ def desired_from_context(context: ControllerContext, T_d: float) -> QuinticRateD
 def _make(context: ControllerContext) -> TDEController:
     check_dual_arm_context(context, "tde")
     params = dict(context.params or {})
-    reject_unknown_keys(params, TDEGains.keys() + ("T_d",))
+    reject_unknown_keys(params, TDEGains.keys() + ("T_d", "gain_set"))
     T_d = pop_detumble_time(params)
-    gains = TDEGains.from_params(params)
-    return TDEController(gains, desired_from_context(context, T_d), context.control_dt, N_COORDS)
+    base = pop_gain_set(params, TDE_GAIN_SETS)
+    gains = TDEGains.from_params({**base, **params})
+    return TDEController(gains, desired_from_context(context, T_d), context.control_dt, N_COORDS,
+                         H_matrix=inertia_matrix_from_context(context, gains))

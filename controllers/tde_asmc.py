@@ -17,12 +17,15 @@ from controllers.tde import (
     SEED_BETA,
     SEED_H_BAR,
     SEED_K_LAMBDA,
+    TUNED_INERTIA,
+    DEFAULT_GAIN_SET,
     TDEController,
     TDEGains,
     scalar_field,
     vector_field,
     check_dual_arm_context,
     desired_from_context,
+    inertia_matrix_from_context,
     pop_detumble_time,
     reject_unknown_keys,
 )
@@ -57,9 +60,14 @@ GAIN_SETS: dict[str, dict[str, Any]] = {
         "alpha0": SEED_ALPHA0,
     },
 }
-# "tuned" = the seed set with the entries changed after running the MuJoCo plant; none yet.
-# Put each changed key here, with a comment saying why (SPEC 2.3: keep both sets).
-_TUNED_OVERRIDES: dict[str, Any] = {}
+# "tuned" = the seed set with the entries changed after running the MuJoCo plant (SPEC 2.3:
+# keep both sets; docs/decisions.md says why). The seed's diagonal H_bar violates the TDE
+# stability condition ||I - M^-1 H_bar|| < 1 in our geometry (2.12 at the grasp: arm b's
+# H_bar = 0.36 exceeds twice its smallest effective inertia, 0.115 kg m^2), and the loop
+# diverges within 0.15 s. The tuned estimate is a constant full matrix: 0.05 x the robot's
+# effective inertia with the NOMINAL target at the grasp configuration (the same matrix for
+# cases A-E, which the controller is not told). Every other gain is the seed's.
+_TUNED_OVERRIDES: dict[str, Any] = dict(TUNED_INERTIA)
 GAIN_SETS["tuned"] = {**GAIN_SETS["seed"], **_TUNED_OVERRIDES}
 
 # |s_i| is floored at this (rad/s) in the 1/|s_i| branch so that the rate stays finite; any
@@ -81,10 +89,10 @@ class TDEASMCGains(TDEGains):
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]):
-        """Gains from ``params``: ``gain_set`` ("seed" | "tuned", default "seed") picks the
+        """Gains from ``params``: ``gain_set`` ("seed" | "tuned", default "tuned") picks the
         base values, every other key overrides that set's value. ValueError names bad keys."""
         params = dict(params)
-        name = params.pop("gain_set", "seed")
+        name = params.pop("gain_set", DEFAULT_GAIN_SET)
         if name not in GAIN_SETS:
             raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, GAIN_SETS))}, found {name!r}")
         reject_unknown_keys(params, cls.keys() + ("gain_set",))
@@ -170,14 +178,15 @@ class TDEASMCController(TDEController):
 
     name = "tde_asmc"
 
-    def __init__(self, gains: TDEASMCGains, desired, control_dt: float, n: int = N_COORDS):
+    def __init__(self, gains: TDEASMCGains, desired, control_dt: float, n: int = N_COORDS,
+                 H_matrix: np.ndarray | None = None):
         if not isinstance(gains, TDEASMCGains):
             raise TypeError(f"gains: expected TDEASMCGains, found {type(gains).__name__}")
         self._k = np.zeros(n)
         self._kdot = np.zeros(n)
         self._sgn = np.zeros(n)
         self._switch = np.zeros(n)
-        super().__init__(gains, desired, control_dt, n)
+        super().__init__(gains, desired, control_dt, n, H_matrix=H_matrix)
 
     def reset(self) -> None:
         """Forget the TDE history; switching gains back to ``k0``."""
@@ -213,4 +222,5 @@ def _make(context: ControllerContext) -> TDEASMCController:
     reject_unknown_keys(params, TDEASMCGains.keys() + ("gain_set", "T_d"))
     T_d = pop_detumble_time(params)
     gains = TDEASMCGains.from_params(params)
-    return TDEASMCController(gains, desired_from_context(context, T_d), context.control_dt, N_COORDS)
+    return TDEASMCController(gains, desired_from_context(context, T_d), context.control_dt, N_COORDS,
+                             H_matrix=inertia_matrix_from_context(context, gains))

@@ -12,8 +12,10 @@ physics:
 control:
   period_s: 0.005        # L, the TDE delay
 controller:
-  name: none
-  params: {}
+  name: tde_asmc         # the seed's TDE + adaptive sliding mode (--controller tde | none)
+  params:
+    gain_set: tuned      # "seed": the printed gains (they diverge in our model, docs/decisions.md)
+    T_d: 15.0            # detumble time of the desired motion, s
 orbit:
   enabled: false
   model: hill

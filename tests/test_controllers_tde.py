@@ -443,8 +443,12 @@ def test_gain_sets_and_overrides():
     assert set(GAIN_SETS) >= {"seed", "tuned"}
     tuned = TDEASMCGains.from_params({"gain_set": "tuned"})
     seed = TDEASMCGains.from_params({"gain_set": "seed"})
-    for key in TDEASMCGains.keys():
-        np.testing.assert_array_equal(getattr(tuned, key), getattr(seed, key))  # until tuned
+    # The tuned set changes only the inertia estimate (docs/decisions.md); the rest is the seed's.
+    assert (seed.inertia_estimate, tuned.inertia_estimate) == ("diagonal", "nominal_model")
+    assert tuned.H_bar_scale == 0.05
+    for key in set(TDEASMCGains.keys()) - {"inertia_estimate", "H_bar_scale"}:
+        np.testing.assert_array_equal(getattr(tuned, key), getattr(seed, key))
+    assert TDEASMCGains.from_params({}).inertia_estimate == "nominal_model"  # default: tuned
     g = TDEASMCGains.from_params({"gain_set": "tuned", "beta": [2.0] * N, "delta": 0.01})
     np.testing.assert_array_equal(g.beta, 2.0)
     assert g.delta == 0.01
@@ -491,6 +495,8 @@ def _context(params=None, **changes):
         control_dt=0.005,
         params=params or {},
         initial=initial,
+        # A stand-in for the system's nominal effective inertia (SPD), for nominal_model.
+        extra={"effective_inertia_nominal": np.diag([300.0, 250.0, 260.0, 240.0, 2.0, 1.3, 0.3])},
     )
     fields.update(changes)
     return ControllerContext(**fields)

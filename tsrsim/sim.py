@@ -11,6 +11,8 @@ integrator stage) -> forward pass at the new state -> divergence check -> log.
 """
 from __future__ import annotations
 
+import dataclasses
+import json
 import platform
 import time
 from dataclasses import dataclass, field
@@ -121,6 +123,12 @@ class Simulation:
             "seed": str(sc.seed), "physics_dt_s": repr(sc.physics.timestep_s),
             "control_dt_s": repr(sc.control.period_s), "duration_s": repr(sc.duration_s),
         })
+        gains = getattr(self.controller, "gains", None)
+        if gains is not None and dataclasses.is_dataclass(gains):
+            log.add_metadata("controller_gains", {
+                f.name: json.dumps(np.asarray(getattr(gains, f.name)).tolist())
+                for f in dataclasses.fields(gains)
+            })
         log.add_attachment("scenario.yaml", sc.to_yaml().encode(), "application/yaml")
         if self.system.model_xml is not None:
             log.add_attachment("model.xml", self.system.model_xml.encode(), "application/xml")
@@ -193,6 +201,7 @@ class Simulation:
         t0_wall = time.perf_counter()
         k = 0
         u = np.zeros(len(system.actuator_names))
+        record_applied = getattr(controller, "record_applied", None)
         try:
             with mcaplog.install_sigterm_handler(), self.external:
                 mujoco.mj_forward(m, d)
@@ -205,6 +214,8 @@ class Simulation:
                 for k in range(n_steps):
                     t = k * sc.control.period_s
                     u = system.apply(controller.step(t, meas))
+                    if record_applied is not None:
+                        record_applied(u)  # the saturated command is what acted
                     if log is not None:
                         self._log_step(log, k * dt_ns, u, k % frame_every == 0)
                     if states is not None:

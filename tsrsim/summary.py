@@ -1,6 +1,7 @@
 """Run metrics recomputed from an MCAP log alone (``tsrsim summary``)."""
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -41,7 +42,44 @@ def dual_arm_metrics(log: LogContents) -> dict:
         "base_attitude_error_max": float(np.max(np.abs(att))),
         "momentum_reduction": float(1.0 - abs(Lz[-1]) / abs(Lz[0])) if Lz[0] else float("nan"),
     }
+    out.update(_command_metrics(log, "/dual_arm/command"))
+    out.update(_sliding_metrics(log))
     return out
+
+
+def _command_metrics(log: LogContents, topic: str) -> dict:
+    """Peak |u| and total variation per second (a chattering measure) per actuator."""
+    msgs = log.messages.get(topic)
+    if not msgs:
+        return {}
+    names = list(msgs[0][1]["u"])
+    t = np.array([m["t"] for _, m in msgs])
+    u = np.array([[m["u"][n] for n in names] for _, m in msgs], dtype=float)
+    span = t[-1] - t[0]
+    tv = np.sum(np.abs(np.diff(u, axis=0)), axis=0) / span if span > 0 else np.zeros(len(names))
+    return {
+        "torque_peak": {n: float(v) for n, v in zip(names, np.max(np.abs(u), axis=0))},
+        "torque_total_variation": {n: float(v) for n, v in zip(names, tv)},
+    }
+
+
+def _sliding_metrics(log: LogContents) -> dict:
+    """Time after which every |s_i| stays below eps_i (None if never or no sliding variables)."""
+    msgs = log.messages.get("/controller/state")
+    gains = log.metadata.get("controller_gains", {})
+    if not msgs or "s" not in msgs[0][1] or "eps" not in gains:
+        return {"sliding_settle_time_s": None}
+    eps = np.array(json.loads(gains["eps"]), dtype=float)
+    t = np.array([m["t"] for _, m in msgs])
+    s = np.array([m["s"] for _, m in msgs], dtype=float)
+    outside = np.any(~(np.abs(s) < eps), axis=1)  # NaN counts as outside
+    if not outside.any():
+        settle = float(t[0])
+    elif outside[-1]:
+        settle = None
+    else:
+        settle = float(t[np.nonzero(outside)[0][-1] + 1])
+    return {"sliding_settle_time_s": settle, "sliding_max_abs": [float(v) for v in np.max(np.abs(s), axis=0)]}
 
 
 _SYSTEM_METRICS = {"dual_arm": dual_arm_metrics}

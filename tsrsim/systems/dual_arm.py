@@ -20,6 +20,7 @@ Controlled coordinates q = (base_theta, a1, a2, a3, b1, b2, b3).
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import mujoco
@@ -27,7 +28,7 @@ import numpy as np
 
 from controllers.base import JointMeasurement
 from tsrsim.paths import models_dir
-from tsrsim.scenario import Scenario
+from tsrsim.scenario import DualArmTarget, Scenario
 
 COORD_NAMES = ("base_theta", "a1", "a2", "a3", "b1", "b2", "b3")
 ALL_JOINTS = ("base_x", "base_y") + COORD_NAMES
@@ -132,6 +133,27 @@ class DualArmSystem:
         d.qpos[:], d.qvel[:] = self.initial_qpos_qvel()
         self.theta0 = float(d.qpos[self._qadr[2]])
         mujoco.mj_forward(self.model, d)
+
+    def effective_inertia(self, model: mujoco.MjModel | None = None) -> np.ndarray:
+        """Inertia of the 7 controlled coordinates with the free, unforced base translation
+        eliminated (Schur complement), at the initial configuration; kg m^2."""
+        m = self.model if model is None else model
+        d = mujoco.MjData(m)
+        d.qpos[:], _ = self.initial_qpos_qvel()
+        mujoco.mj_forward(m, d)
+        M = np.zeros((m.nv, m.nv))
+        mujoco.mj_fullM(m, d, M)
+        t, c = self._dadr[:2], self._v_idx
+        Mtt, Mtc, Mcc = M[np.ix_(t, t)], M[np.ix_(t, c)], M[np.ix_(c, c)]
+        return Mcc - Mtc.T @ np.linalg.solve(Mtt, Mtc)
+
+    def controller_extra(self) -> dict:
+        """What a controller may know beyond measurements: the effective inertia with the
+        NOMINAL target (the controller is not told the actual target of cases A-E)."""
+        nominal = dataclasses.replace(self.scenario, dual_arm=dataclasses.replace(
+            self.scenario.dual_arm, target=DualArmTarget()))
+        model = build_spec(nominal).compile()
+        return {"effective_inertia_nominal": self.effective_inertia(model)}
 
     # ------------------------------------------------------------ measurement
     def measure(self, t: float) -> JointMeasurement:
