@@ -310,6 +310,9 @@ class TDEController:
             "qdd_prev": self._qdd_prev.copy(),
         }
 
+    #: the part of :meth:`state` logged every control step (the rest is for inspection)
+    log_keys = ("e", "e_dot", "s", "q_d", "qd_d")
+
     def record_applied(self, tau_applied) -> None:
         """Use ``tau_applied`` (N m, e.g. after saturation) as tau(t-L) at the next step."""
         u = np.asarray(tau_applied, dtype=float)

@@ -188,6 +188,8 @@ class TDEASMCController(TDEController):
         self._switch = np.zeros(n)
         super().__init__(gains, desired, control_dt, n, H_matrix=H_matrix)
 
+    log_keys = TDEController.log_keys + ("k",)
+
     def reset(self) -> None:
         """Forget the TDE history; switching gains back to ``k0``."""
         super().reset()

@@ -36,17 +36,21 @@ MU_EARTH = 3.986004418e14  # m^3/s^2
 
 
 @numba.njit(cache=True)
-def _orbital_kernel(exact, w, mu, r0, gg, mass, inertia, enabled, rootid,
-                    xipos, ximat, cvel, subtree_com, out):  # pragma: no cover - jitted
-    """Add the orbital force and torque of every enabled body to ``out`` (nbody, 6)."""
+def _orbital_kernel(consts, bodies, xipos, ximat, cvel, subtree_com, out):  # pragma: no cover - jitted
+    """Add the orbital force and torque of every enabled body to ``out`` (nbody, 6).
+
+    ``consts`` = (exact, w, mu, R0, gravity_gradient); ``bodies[b]`` = (enabled, mass,
+    I1, I2, I3, root body id). Few arguments: numba's dispatch cost grows with each one.
+    """
+    exact, w, mu, r0, gg = consts[0] != 0.0, consts[1], consts[2], consts[3], consts[4] != 0.0
     w2 = w * w
-    for b in range(1, mass.shape[0]):
-        if not enabled[b]:
+    for b in range(1, bodies.shape[0]):
+        if bodies[b, 0] == 0.0:
             continue
-        m = mass[b]
+        m = bodies[b, 1]
         x, y, z = xipos[b, 0], xipos[b, 1], xipos[b, 2]
         # CoM linear velocity: cvel is (omega, v) at the subtree CoM of the root body.
-        rt = rootid[b]
+        rt = int(bodies[b, 5])
         dx, dy, dz = x - subtree_com[rt, 0], y - subtree_com[rt, 1], z - subtree_com[rt, 2]
         ox, oy, oz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
         vx = cvel[b, 3] + oy * dz - oz * dy
@@ -75,7 +79,7 @@ def _orbital_kernel(exact, w, mu, r0, gg, mass, inertia, enabled, rootid,
             c0 = ximat[b, 0] * cx + ximat[b, 3] * cy + ximat[b, 6] * cz
             c1 = ximat[b, 1] * cx + ximat[b, 4] * cy + ximat[b, 7] * cz
             c2 = ximat[b, 2] * cx + ximat[b, 5] * cy + ximat[b, 8] * cz
-            i0, i1, i2 = inertia[b, 0] * c0, inertia[b, 1] * c1, inertia[b, 2] * c2
+            i0, i1, i2 = bodies[b, 2] * c0, bodies[b, 3] * c1, bodies[b, 4] * c2
             t0 = kgg * (c1 * i2 - c2 * i1)
             t1 = kgg * (c2 * i0 - c0 * i2)
             t2 = kgg * (c0 * i1 - c1 * i0)
@@ -120,12 +124,12 @@ class OrbitalForces:
             if bid < 0:
                 raise ValueError(f"orbit.disabled_bodies: no body named {name!r}")
             self.enabled[bid] = False
-        self._args = (
-            settings.model == "exact", float(settings.rate_rad_s), float(settings.mu),
-            float(settings.radius_m), bool(settings.gravity_gradient_torque),
-            model.body_mass, model.body_inertia, self.enabled, model.body_rootid,
-            data.xipos, data.ximat, data.cvel, data.subtree_com,
-        )
+        consts = np.array([settings.model == "exact", settings.rate_rad_s, settings.mu,
+                           settings.radius_m, settings.gravity_gradient_torque], dtype=float)
+        bodies = np.column_stack([self.enabled, model.body_mass, model.body_inertia,
+                                  model.body_rootid]).astype(float)
+        # MjData arrays are views whose memory never moves: bind them once.
+        self._args = (consts, bodies, data.xipos, data.ximat, data.cvel, data.subtree_com)
 
     def add_to(self, out: np.ndarray) -> None:
         """Add the orbital forces/torques (world axes, at each CoM) to ``out`` (nbody, 6)."""

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import platform
 import time
 from dataclasses import dataclass, field
@@ -149,16 +150,19 @@ class Simulation:
         self.system.log_step(log, t_ns, u)
         if self._ch_ctrl is not None:
             st = self.controller.state()
-            st["t"] = t_ns * 1e-9
-            log.write(self._ch_ctrl, t_ns, st)
+            keys = getattr(self.controller, "log_keys", None)
+            msg = {k: st[k] for k in keys} if keys else st
+            msg["t"] = t_ns * 1e-9
+            log.write(self._ch_ctrl, t_ns, msg)
         if frames:
             log.write_frame_transforms(self._ch_tf, t_ns, self._frames.transforms())
 
     # ------------------------------------------------------------------ run
     def _check(self, t_expected: float) -> None:
         d = self.data
-        # MuJoCo resets the data (time -> 0) on a bad acceleration instead of raising.
-        if d.time < t_expected - 1e-9 or not np.isfinite(self.system.state_vector()).all():
+        # MuJoCo resets the data (time -> 0) on a bad acceleration instead of raising; a NaN
+        # or Inf anywhere in the state makes the sums non-finite (cheaper than isfinite().all()).
+        if d.time < t_expected - 1e-9 or not math.isfinite(d.qpos.sum() + d.qvel.sum()):
             for i, w in enumerate(d.warning):
                 if w.number > 0:
                     raise SimulationError(t_expected, _WARNING_NAMES.get(i, str(i)),
