@@ -165,8 +165,8 @@ class Simulation:
         if d.time < t_expected - 1e-9 or not math.isfinite(d.qpos.sum() + d.qvel.sum()):
             for i, w in enumerate(d.warning):
                 if w.number > 0:
-                    raise SimulationError(t_expected, _WARNING_NAMES.get(i, str(i)),
-                                          f"MuJoCo warning (info {w.lastinfo}); the state is not valid")
+                    text = self._warnings[-1] if self._warnings else f"MuJoCo warning (info {w.lastinfo})"
+                    raise SimulationError(t_expected, _WARNING_NAMES.get(i, str(i)), text)
             bad = [n for n, v in zip(self._state_names(), self.system.state_vector()) if not np.isfinite(v)]
             raise SimulationError(t_expected, bad[0] if bad else "state", "non-finite value")
 
@@ -206,6 +206,10 @@ class Simulation:
         k = 0
         u = np.zeros(len(system.actuator_names))
         record_applied = getattr(controller, "record_applied", None)
+        # MuJoCo prints its warnings to stderr; collect them for one clear message instead.
+        self._warnings = []
+        previous_warning = mujoco.get_mju_user_warning()
+        mujoco.set_mju_user_warning(lambda msg: self._warnings.append(str(msg).strip()))
         try:
             with mcaplog.install_sigterm_handler(), self.external:
                 mujoco.mj_forward(m, d)
@@ -239,12 +243,14 @@ class Simulation:
                     states.append(system.state_vector())
                 for i, w in enumerate(d.warning):
                     if w.number > 0:
-                        raise SimulationError(d.time, _WARNING_NAMES.get(i, str(i)), f"MuJoCo warning (info {w.lastinfo})")
+                        raise SimulationError(d.time, _WARNING_NAMES.get(i, str(i)),
+                                              self._warnings[-1] if self._warnings else f"info {w.lastinfo}")
         except SimulationError as exc:
             status, error = "diverged", exc
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
         finally:
+            mujoco.set_mju_user_warning(previous_warning)
             if log is not None:
                 log.close()
         if progress is not None:

@@ -67,8 +67,11 @@ def _sliding_metrics(log: LogContents) -> dict:
     """Time after which every |s_i| stays below eps_i (None if never or no sliding variables)."""
     msgs = log.messages.get("/controller/state")
     gains = log.metadata.get("controller_gains", {})
+    out = {"sliding_settle_time_s": None}
+    if msgs and "e" in msgs[-1][1]:
+        out["base_tracking_error_final"] = float(abs(msgs[-1][1]["e"][0]))  # |theta_d - theta_b|, rad
     if not msgs or "s" not in msgs[0][1] or "eps" not in gains:
-        return {"sliding_settle_time_s": None}
+        return out
     eps = np.array(json.loads(gains["eps"]), dtype=float)
     t = np.array([m["t"] for _, m in msgs])
     s = np.array([m["s"] for _, m in msgs], dtype=float)
@@ -79,7 +82,8 @@ def _sliding_metrics(log: LogContents) -> dict:
         settle = None
     else:
         settle = float(t[np.nonzero(outside)[0][-1] + 1])
-    return {"sliding_settle_time_s": settle, "sliding_max_abs": [float(v) for v in np.max(np.abs(s), axis=0)]}
+    out.update(sliding_settle_time_s=settle, sliding_max_abs=[float(v) for v in np.max(np.abs(s), axis=0)])
+    return out
 
 
 _SYSTEM_METRICS = {"dual_arm": dual_arm_metrics}
