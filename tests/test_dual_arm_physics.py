@@ -97,7 +97,7 @@ def test_free_response_conserves_momentum_and_energy(nominal):
     <= 1e-6; kinetic energy relative drift <= 1e-6 (RK4 at 5 ms on this smooth planar
     system drifts ~1e-10 here: a failure means the integration or the model is wrong).
     """
-    sc = load_scenario("detumble", ["duration_s=60", "controller.name=none"])
+    sc = load_scenario("detumble", ["duration_s=60", "controller.name=none", "controller.params={}"])
     sim = Simulation(sc)
     system = sim.system
     system.reset()

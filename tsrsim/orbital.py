@@ -156,7 +156,15 @@ class ExternalForces:
         if self.orbital is not None:
             self.orbital.add_to(self._xfrc)
 
+    @property
+    def needed(self) -> bool:
+        """Whether the callback has anything to do (orbital forces or non-zero loads)."""
+        return self.orbital is not None or bool(self.loads.any())
+
     def __enter__(self):
+        if not self.needed:  # nothing to apply: no Python call in the integrator's stages
+            self._xfrc[:] = 0.0
+            return self
         if mujoco.get_mjcb_passive() is not None:
             raise RuntimeError("another passive-force callback is installed (one run at a time per process)")
         mujoco.set_mjcb_passive(self)
@@ -164,6 +172,7 @@ class ExternalForces:
         return self
 
     def __exit__(self, *exc):
-        mujoco.set_mjcb_passive(None)
+        if self._active:
+            mujoco.set_mjcb_passive(None)
         self._active = False
         return False
