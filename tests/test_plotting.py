@@ -1,0 +1,177 @@
+"""``tsrsim plot``: figures from logs of brief detumble runs (input handling and output files)."""
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from matplotlib.image import imread
+
+from tsrsim import plotting
+from tsrsim.errors import LogError, TsrsimError
+from tsrsim.mcaplog import LogWriter
+from tsrsim.plotting import load_runs, plot_logs, plot_runs, register_figure
+
+ROOT = Path(__file__).resolve().parents[1]
+SINGLE = ["fig3_base.png", "fig4_target.png", "fig5_momentum.png", "fig6_arm_a.png", "fig7_arm_b.png",
+          "fig8_sliding.png", "fig8b_gains.png"]
+CONTROLLER_FIGURES = ["fig3_base.png", "fig6_arm_a.png", "fig7_arm_b.png", "fig8_sliding.png", "fig8b_gains.png"]
+NONE = ["duration_s=0.5", "controller.name=none", "controller.params={}"]
+
+
+def _run(path: Path, overrides: list[str]) -> Path:
+    from tsrsim.scenario import load_scenario
+    from tsrsim.sim import Simulation
+
+    result = Simulation(load_scenario("detumble", overrides)).run(path)
+    assert result.status == "completed"
+    return path
+
+
+@pytest.fixture(scope="module")
+def logs(tmp_path_factory):
+    """Logs of 0.5 s runs: tde_asmc (default), none, and a tde_asmc log cut short (writer killed)."""
+    d = tmp_path_factory.mktemp("logs")
+    asmc = _run(d / "asmc.mcap", ["duration_s=0.5"])
+    none = _run(d / "none.mcap", NONE)
+    # Small chunks, then the file cut at 60 %: what a kill -9 leaves (no summary, last chunk lost).
+    full = _run(d / "full.mcap", ["duration_s=0.5", "log.chunk_size_bytes=4096"]).read_bytes()
+    cut = d / "cut.mcap"
+    cut.write_bytes(full[: int(0.6 * len(full))])
+    return {"asmc": asmc, "none": none, "cut": cut}
+
+
+def _fake_log(path: Path, system: str) -> Path:
+    with LogWriter(path) as log:
+        log.add_metadata("tsrsim", {"system": system, "scenario": "fake", "controller": "none"})
+        ch = log.channel("/fake/state", "fake.State", {"type": "object", "properties": {"x": {"type": "number"}}})
+        log.write(ch, 0, {"x": 1.0})
+    return path
+
+
+def _assert_png(path: Path) -> None:
+    """A readable PNG of a real figure: not tiny, not one flat colour."""
+    assert path.is_file(), path
+    img = imread(path)
+    assert img.ndim == 3 and img.shape[0] > 300 and img.shape[1] > 300, (path, img.shape)
+    assert float(np.std(img[..., :3])) > 0.02, f"{path} looks blank"
+
+
+def test_one_log_writes_the_figures_of_that_run(logs, tmp_path):
+    written = plot_logs([logs["asmc"]], tmp_path / "out")
+    assert [p.name for p in written] == SINGLE  # no fig9: one run is not a comparison
+    for p in written:
+        assert p.parent == tmp_path / "out"
+        _assert_png(p)
+
+
+def test_several_logs_overlay_and_mark_a_truncated_log(logs, tmp_path):
+    runs = load_runs([logs["asmc"], logs["cut"]], labels=["full", "crashed"])
+    assert [r.label for r in runs] == ["full", "crashed (truncated)"]
+    assert runs[0].color != runs[1].color
+    report = plot_runs(runs, tmp_path)
+    assert [p.name for p in report.written] == SINGLE + ["fig9_cases.png"]
+    assert report.skipped == []
+    for p in report.written:
+        _assert_png(p)
+
+
+def test_default_labels_from_metadata(logs):
+    runs = load_runs([logs["asmc"], logs["none"]])
+    assert [r.label for r in runs] == ["detumble / tde_asmc", "detumble / none"]
+    # The same scenario and controller twice: told apart by file name.
+    twins = load_runs([logs["asmc"], logs["asmc"]])
+    assert twins[0].label == "detumble / tde_asmc (asmc.mcap)" == twins[1].label
+
+
+def test_controller_none_skips_the_controller_figures(logs, tmp_path):
+    report = plot_runs(load_runs([logs["none"]]), tmp_path)
+    assert [p.name for p in report.written] == ["fig4_target.png", "fig5_momentum.png"]
+    skipped = dict(report.skipped)
+    assert sorted(skipped) == sorted(CONTROLLER_FIGURES + ["fig9_cases.png"])
+    assert "/controller/state" in skipped["fig3_base.png"] and "none" in skipped["fig3_base.png"]
+
+
+def test_mixing_systems_is_an_error(logs, tmp_path):
+    tsr = _fake_log(tmp_path / "tsr.mcap", "tsr")
+    with pytest.raises(TsrsimError, match="different systems.*dual_arm.*tsr"):
+        plot_logs([logs["asmc"], tsr], tmp_path / "out")
+    assert not (tmp_path / "out").exists()  # refused before anything is written
+
+
+def test_bad_inputs_are_clear_errors(logs, tmp_path):
+    with pytest.raises(TsrsimError, match="1 label.* for 2 log"):
+        load_runs([logs["asmc"], logs["none"]], labels=["only one"])
+    with pytest.raises(LogError, match="no such log file"):
+        load_runs([tmp_path / "missing.mcap"])
+    with pytest.raises(TsrsimError, match="no figures defined for system 'no_such_system'"):
+        plot_logs([_fake_log(tmp_path / "x.mcap", "no_such_system")], tmp_path)
+    bare = tmp_path / "bare.mcap"
+    with LogWriter(bare):
+        pass
+    with pytest.raises(LogError, match="no 'tsrsim' metadata"):
+        load_runs([bare])
+
+
+def test_a_second_system_plugs_in_with_register_figure(tmp_path, monkeypatch):
+    monkeypatch.setattr(plotting, "FIGURES", {})
+    from matplotlib.figure import Figure
+
+    @register_figure("tsr", "fig_x.png")
+    def fig_x(runs, notes):
+        fig = Figure(figsize=(4, 4))
+        ax = fig.subplots()
+        for run in runs:
+            ax.plot(*run.series("/fake/state", "x"), "o", markersize=40, color=run.color)
+        notes.append("drawn")
+        return fig
+
+    with pytest.raises(ValueError, match="already has a figure"):
+        register_figure("tsr", "fig_x.png")(fig_x)
+    report = plot_runs(load_runs([_fake_log(tmp_path / "tsr.mcap", "tsr")]), tmp_path)
+    assert [p.name for p in report.written] == ["fig_x.png"]
+    assert report.notes == ["fig_x.png: drawn"]
+    _assert_png(report.written[0])
+
+
+def test_target_attitude_rate_matches_the_logged_target_spin(logs):
+    """theta_t = base_theta + a1 + a2 + a3 differentiated gives the target's own body rate (MuJoCo cvel)."""
+    (run,) = load_runs([logs["none"]])
+    t, theta = plotting.target_attitude(run)
+    tw, w = run.series("/dual_arm/momentum", "target_rate")
+    np.testing.assert_array_equal(t, tw)
+    rate = np.gradient(theta, t)[1:-1]  # central differences: O(dt^2) error
+    np.testing.assert_allclose(rate, w[1:-1], atol=1e-5)
+    assert abs(w[0] - (-0.175234)) < 1e-4  # SPEC 2.2: the grasped target's spin
+
+
+def test_derivative_is_exact_for_a_quadratic():
+    t = np.linspace(0.0, 2.0, 41)
+    np.testing.assert_allclose(plotting._derivative(t, 3 * t**2 - t)[1:-1], (6 * t - 1)[1:-1], atol=1e-12)
+    assert np.isnan(plotting._derivative(t[:1], t[:1])).all()
+
+
+def _cli(*args):
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    return subprocess.run([sys.executable, "-m", "tsrsim", "plot", *map(str, args)], cwd=ROOT, env=env,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_cli_plots_and_reports(logs, tmp_path):
+    out = tmp_path / "figs"
+    proc = _cli(logs["none"], "--out", out, "--label", "free drift")
+    assert proc.returncode == 0, proc.stderr
+    lines = proc.stdout.splitlines()
+    assert lines[:2] == [str(out / "fig4_target.png"), str(out / "fig5_momentum.png")]
+    assert "skipped fig3_base.png: no log has /controller/state (controller none)" in lines
+    for name in ("fig4_target.png", "fig5_momentum.png"):
+        _assert_png(out / name)
+
+
+def test_cli_missing_log_is_one_line_exit_2(tmp_path):
+    proc = _cli(tmp_path / "nope.mcap", "--out", tmp_path / "figs")
+    assert proc.returncode == 2
+    assert proc.stderr.count("\n") == 1 and "no such log file" in proc.stderr, proc.stderr
+    assert "Traceback" not in proc.stderr
+    assert not (tmp_path / "figs").exists()
