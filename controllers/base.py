@@ -52,3 +52,37 @@ class Controller(Protocol):
     def state(self) -> dict[str, np.ndarray | float]:
         """Internal state worth logging (adaptive gains, sliding variables...)."""
         ...
+
+
+@dataclass(frozen=True)
+class TSRMeasurement:
+    """What a capture controller of the tethered space robot sees each control period.
+
+    Frames: O xyz is the platform orbital frame (x radial, y along-track, z orbit normal).
+    Angles: ``psi`` = 0 when the gripper's body axes are aligned with O's (the seed's
+    90 deg, see docs/decisions.md); ``R(psi)`` maps body to orbital axes.
+
+    Attributes:
+      t: simulation time, s.
+      xi: TSR coordinates (l m, alpha rad, psi rad).
+      xid: their rates (m/s, rad/s, rad/s).
+      r_handle_O: handle axis position in the orbital plane (x, y), m.
+      v_handle_O: its velocity, m/s.
+      a_handle_O: its acceleration, m/s^2 (from the target's state, exact).
+      psi_t: target yaw about z, rad; psid_t, psidd_t its rate and acceleration.
+      contact_wrench_O: (7, 3) per contact place, (F_x, F_y, M_z) that the GRIPPER exerts on
+        the TARGET, orbital axes, N and N m (moment about the capture-area centre).
+      contact_names: the 7 contact-place names (a0a1, a1a2, b0b1, b1b2, c0c1, c1c2, front_plane).
+    """
+
+    t: float
+    xi: np.ndarray
+    xid: np.ndarray
+    r_handle_O: np.ndarray
+    v_handle_O: np.ndarray
+    a_handle_O: np.ndarray
+    psi_t: float
+    psid_t: float
+    psidd_t: float
+    contact_wrench_O: np.ndarray
+    contact_names: tuple[str, ...] = field(default=())

@@ -1,0 +1,73 @@
+"""The seed's detumble claims, checked on our simulation (SPEC 2.4, issue 3).
+
+Each scenario runs 30 s at the seed's 5 ms step with the tuned gain set. Tolerances:
+target spin below 1 % of its initial value; momentum reduction >= 95 %; every |s_i|
+inside eps_i after a finite time and until the end; base attitude drift bounded by 0.01 rad
+(the desired base motion alone drifts 0.000566 * 15 / 2 = 0.0042 rad).
+"""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from tsrsim.mcaplog import read_log
+from tsrsim.scenario import load_scenario
+from tsrsim.sim import Simulation
+from tsrsim.summary import summarize
+
+
+@pytest.fixture(scope="module", params=["detumble", "detumble_case_e"])
+def run(request, tmp_path_factory):
+    path = tmp_path_factory.mktemp("detumble") / f"{request.param}.mcap"
+    res = Simulation(load_scenario(request.param)).run(path)
+    assert res.status == "completed", res.error
+    return path, summarize(path)
+
+
+def test_target_spin_removed(run):
+    _, m = run
+    assert abs(m["target_rate_final"]) < 0.01 * abs(m["target_rate_initial"])
+
+
+def test_momentum_reduced(run):
+    _, m = run
+    assert m["momentum_reduction"] >= 0.95
+
+
+def test_sliding_variables_settle_inside_eps(run):
+    path, m = run
+    assert m["sliding_settle_time_s"] is not None
+    log = read_log(path)
+    _, s = log.series("/controller/state", "s")
+    eps = np.array([0.12] + [0.08] * 6)
+    assert np.all(np.abs(s[-200:]) < eps)  # the last second stays inside
+
+
+def test_base_attitude_bounded(run):
+    _, m = run
+    assert m["base_attitude_error_max"] < 0.01
+
+
+def test_linear_momentum_conserved_under_control(run):
+    """Joint torques and the base torque are internal/pure torques: P stays 0."""
+    _, m = run
+    assert m["linear_momentum_drift"] < 1e-6
+
+
+def test_seed_gains_diverge_and_are_reported():
+    """The seed's printed gains are unstable in our geometry (docs/decisions.md): the run
+    must stop with a divergence report, not silently continue."""
+    sc = load_scenario("detumble", ["controller.params.gain_set=seed", "duration_s=2"])
+    res = Simulation(sc).run(None)
+    assert res.status == "diverged" and res.t_end < 1.0
+    assert "mjWARN" in str(res.error)
+
+
+def test_torque_limits_respected(tmp_path):
+    sc = load_scenario("detumble", ["duration_s=3", "dual_arm.torque_limits.base_N_m=1.0",
+                                    "dual_arm.torque_limits.joint_N_m=0.5"])
+    res = Simulation(sc).run(tmp_path / "lim.mcap")
+    assert res.status == "completed"
+    m = summarize(tmp_path / "lim.mcap")
+    peaks = m["torque_peak"]  # the logged command is the saturated one that acted
+    assert peaks["base_torque"] == pytest.approx(1.0) and max(v for k, v in peaks.items() if k != "base_torque") == pytest.approx(0.5)
