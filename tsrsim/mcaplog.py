@@ -17,13 +17,15 @@ File layout (what survives what):
 
 Why a writer of our own instead of ``mcap.writer.Writer``: an exception raised between two
 bytecodes (SIGINT's ``KeyboardInterrupt``, :class:`Terminated`) inside ``Writer.add_message``
-leaves its message index and statistics out of step with the chunk, and the file that
-``finish()`` then writes fails ``pymcap-cli doctor`` (measured: 40 of 40 interrupted runs).
-Here every change of writer state is a single atomic step (``bytearray +=``, one list slice
-assignment), everything else is derived from those when needed, and bytes written to the file
-but not yet committed are overwritten or cut off later. An interrupted writer can therefore
-always be closed into a valid file. The record classes of the ``mcap`` package encode every
-record except the per-message hot path. The writer is not thread-safe.
+or its chunk flush leaves the message index, chunk and statistics out of step, and the file
+``finish()`` then writes fails ``pymcap-cli doctor`` (measured: 24 of 40 runs of a write loop
+stopped by SIGINT; mcap 1.6's writer also points summary offsets at empty groups, which doctor
+flags in every file without attachments or metadata). Here every change of writer state is one
+atomic step (``bytearray +=``, one list insert or slice assignment), everything else is derived
+from that state when needed, and bytes written to the file but never committed are overwritten
+or cut off later, so an interrupted writer can always be closed into a valid file (tested by
+interrupting every statement). The ``mcap`` package's record classes encode every record but the
+message and message-index records, which are packed directly for speed. Not thread-safe.
 
 A writer killed outright (``kill -9``, power loss aside) leaves a file without a summary;
 :func:`read_log` then returns every message up to the last complete chunk with
@@ -60,7 +62,6 @@ from mcap.records import (
     Header,
     McapRecord,
     Message,
-    MessageIndex,
     Metadata,
     MetadataIndex,
     Schema,
@@ -84,6 +85,7 @@ _LIBRARY = "tsrsim.mcaplog"
 # Message record: opcode u8, record length u64, channel id u16, sequence u32,
 # log_time u64, publish_time u64, then the payload (MCAP spec, "Message").
 _MSG_HEAD = struct.Struct("<BQHIQQ")
+_pack_head, _unpack_head = _MSG_HEAD.pack, _MSG_HEAD.unpack_from
 _MSG_FIELDS_LEN = _MSG_HEAD.size - 9  # record length = this + len(payload)
 _OP_MESSAGE = int(Opcode.MESSAGE)
 _NO_FLUSH_NS = 2**63
@@ -288,7 +290,8 @@ class LogWriter:
         most the messages of the last ``flush_every_s`` or ``chunk_size``, whichever is less;
         flushing more often costs compression ratio.
 
-    ``messages_written`` counts the messages accepted by :meth:`write`.
+    ``messages_written`` counts the messages accepted by :meth:`write` (exact after ``close``,
+    also when a write was interrupted).
     """
 
     def __init__(self, path, *, profile: str = "tsrsim", chunk_size: int = 256 * 1024,
@@ -296,7 +299,9 @@ class LogWriter:
         if chunk_size <= 0:
             raise ValueError(f"chunk_size must be > 0 bytes, got {chunk_size}")
         if compression == "zstd":
-            self._compress = zstandard.ZstdCompressor().compress
+            # Level 1: on tsrsim's float-heavy JSON it compresses as well as the default level 3
+            # (measured 0.43 vs 0.44 of the size) in half the time.
+            self._compress = zstandard.ZstdCompressor(level=1).compress
         elif compression == "lz4":
             self._compress = lz4.frame.compress
         elif compression == "":
@@ -450,8 +455,8 @@ class LogWriter:
         sequence = (sequence + 1) & 0xFFFFFFFF
         chunk = self._items[-1]
         # One `+=` appends the whole record: it is either in the chunk or not (see module doc).
-        chunk.buf += _MSG_HEAD.pack(_OP_MESSAGE, _MSG_FIELDS_LEN + len(data), channel_id, sequence,
-                                    log_time, log_time) + data
+        chunk.buf += _pack_head(_OP_MESSAGE, _MSG_FIELDS_LEN + len(data), channel_id, sequence,
+                                log_time, log_time) + data
         self._sequence[channel_id] = sequence
         self._t_last_ns = t_ns
         self.messages_written += 1
@@ -480,35 +485,40 @@ class LogWriter:
         raw = bytes(self._items[-1].buf)
         if not raw:
             return
-        # The message index is derived from the payload itself, so it cannot disagree with it.
-        index: dict[int, list[tuple[int, int]]] = {}
-        unpack, offset = _MSG_HEAD.unpack_from, 0
+        # The message index is derived from the payload itself, so it cannot disagree with it:
+        # channel id -> [log_time, offset, log_time, offset, ...] (offsets within the chunk).
+        index: dict[int, list[int]] = {}
+        unpack, offset = _unpack_head, 0
         while offset < len(raw):
             _, length, channel_id, _, log_time, _ = unpack(raw, offset)
-            index.setdefault(channel_id, []).append((log_time, offset))
+            index.setdefault(channel_id, []).extend((log_time, offset))
             offset += 9 + length
-        first = min(entries[0][0] for entries in index.values())
-        last = max(entries[-1][0] for entries in index.values())
-        compressed = self._compress(raw)
+        first = min(entries[0] for entries in index.values())
+        last = max(entries[-2] for entries in index.values())
+        compressed, compression = self._compress(raw), self._compression
+        if len(compressed) >= len(raw):  # small chunks (a flush, the last one): store them as they are
+            compressed, compression = raw, ""
         start = self._items[-2].end
-        builder = RecordBuilder()
-        Chunk(compression=self._compression, data=compressed, message_start_time=first,
-              message_end_time=last, uncompressed_crc=zlib.crc32(raw),
-              uncompressed_size=len(raw)).write(builder)
-        chunk_length = builder.count
-        index_offsets = {}
+        chunk = _record_bytes(Chunk(compression=compression, data=compressed, message_start_time=first,
+                                    message_end_time=last, uncompressed_crc=zlib.crc32(raw),
+                                    uncompressed_size=len(raw)))
+        parts, index_offsets, position = [chunk], {}, start + len(chunk)
         for channel_id, entries in index.items():
-            index_offsets[channel_id] = start + builder.count
-            MessageIndex(channel_id=channel_id, records=entries).write(builder)
-        data = builder.end()
+            # MessageIndex record packed at once (mcap's MessageIndex.write costs ~2 us a message):
+            # opcode, record length, channel id, byte length of the (log_time, offset) pairs, pairs.
+            n = len(entries)
+            parts.append(struct.pack(f"<BQHI{n}Q", Opcode.MESSAGE_INDEX, 6 + 8 * n, channel_id, 8 * n, *entries))
+            index_offsets[channel_id] = position
+            position += len(parts[-1])
+        data = b"".join(parts)
         chunk_index = ChunkIndex(
             message_start_time=first, message_end_time=last, chunk_start_offset=start,
-            chunk_length=chunk_length, message_index_offsets=index_offsets,
-            message_index_length=len(data) - chunk_length, compression=self._compression,
+            chunk_length=len(chunk), message_index_offsets=index_offsets,
+            message_index_length=len(data) - len(chunk), compression=compression,
             compressed_size=len(compressed), uncompressed_size=len(raw))
         _pwrite_all(self._fd, data, start)
         written = _Written(end=start + len(data), records=[chunk_index],
-                           message_counts={c: len(e) for c, e in index.items()})
+                           message_counts={c: len(e) // 2 for c, e in index.items()})
         self._items[-1:] = [written, _OpenChunk()]  # the commit: one atomic list operation
 
     def flush(self) -> None:
@@ -518,7 +528,11 @@ class LogWriter:
 
     # ---------------------------------------------------------------- summary
     def close(self) -> None:
-        """Write the last chunk, the summary and the footer; close the file. Idempotent."""
+        """Write the last chunk, the summary and the footer; close the file. Idempotent.
+
+        A close that is itself interrupted leaves what a ``kill -9`` leaves: a file that
+        :func:`read_log` recovers up to its last complete chunk.
+        """
         if self._closed:
             return
         try:
@@ -623,7 +637,8 @@ class LogContents:
                 for part in parts:
                     value = value[int(part)] if isinstance(value, list) else value[part]
             except (KeyError, IndexError, ValueError, TypeError):
-                raise KeyError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s has no field {key!r}") from None
+                raise KeyError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s "
+                               f"has no field {key!r}") from None
             values.append(value)
         t_s = np.array([t for t, _ in msgs], dtype=np.int64) * 1e-9
         array = np.asarray(values)
@@ -654,6 +669,7 @@ class _Raw:
 
 def _read_indexed(f, wanted: set[str] | None) -> _Raw | None:
     """Read a complete file through its summary; None if it has no usable one."""
+    f.seek(0)
     reader = SeekingReader(f, validate_crcs=True)
     summary = reader.get_summary()
     if summary is None:
