@@ -140,3 +140,27 @@ def test_disabled_body_gets_no_force():
     assert not out.any()
     with pytest.raises(ValueError, match="no body named 'nope'"):
         OrbitalForces(m, d, OrbitSettings("hill", W), disabled_bodies=("nope",))
+
+
+def test_native_and_python_callbacks_agree_exactly():
+    m = _free_body_model(10.0, mujoco.mjtIntegrator.mjINT_RK4)
+    out = []
+    for native in (True, False):
+        d = mujoco.MjData(m)
+        d.qpos[:3], d.qvel[:3] = R0, V0
+        with ExternalForces(m, d, OrbitalForces(m, d, OrbitSettings("hill", W)), native=native):
+            mujoco.mj_step(m, d, 100)
+        out.append(np.concatenate([d.qpos, d.qvel]))
+    np.testing.assert_array_equal(out[0], out[1])
+
+
+def test_external_loads_are_applied_with_orbital_forces():
+    """A constant load in ExternalForces.loads adds F/m to the CW acceleration."""
+    m = _free_body_model(1.0, mujoco.mjtIntegrator.mjINT_RK4)
+    d = mujoco.MjData(m)
+    d.qpos[:3] = (10.0, 0.0, 0.0)
+    ext = ExternalForces(m, d, OrbitalForces(m, d, OrbitSettings("hill", W)))
+    ext.loads[1, :3] = (0.0, 2.0, 0.0)
+    with ext:
+        mujoco.mj_forward(m, d)
+    np.testing.assert_allclose(d.qacc[:3], (3 * W**2 * 10.0, 2.0, 0.0), rtol=1e-12, atol=1e-15)

@@ -136,22 +136,83 @@ class OrbitalForces:
         _orbital_kernel(*self._args, out)
 
 
+# ----------------------------------------------------------------------------------------
+# The passive-force callback as a native function. MuJoCo calls a ctypes function pointer
+# directly, without entering Python: with a Python callable every integrator stage pays the
+# interpreter (about 2 us per call, 5 calls per RK4 step); natively it is free. The native
+# function reads the addresses of the run's arrays from one process-wide slot table, whose
+# address is a constant of the compiled function (hence compiled once per process, ~0.7 s,
+# not cached on disk).
+
+_SLOTS = np.zeros(16, dtype=np.int64)  # nbody, then the addresses of the arrays below
+_SLOTS_ADDR = int(_SLOTS.ctypes.data)
+_native = None  # (numba cfunc, ctypes pointer), built on first use
+
+
+def _native_callback():
+    global _native
+    if _native is None:
+        import ctypes
+
+        from numba import carray, cfunc, types
+        from numba.extending import intrinsic
+
+        @intrinsic
+        def _ptr(typingctx, addr):
+            def codegen(context, builder, signature, args):
+                return builder.inttoptr(args[0], context.get_value_type(types.voidptr))
+            return types.voidptr(types.int64), codegen
+
+        @cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
+        def passive(m, d):  # pragma: no cover - native
+            slots = carray(_ptr(_SLOTS_ADDR), (16,), np.int64)
+            nb = slots[0]
+            xfrc = carray(_ptr(slots[5]), (nb, 6), np.float64)
+            loads = carray(_ptr(slots[8]), (nb, 6), np.float64)
+            for b in range(nb):
+                for k in range(6):
+                    xfrc[b, k] = loads[b, k]
+            _orbital_kernel(
+                carray(_ptr(slots[6]), (5,), np.float64), carray(_ptr(slots[7]), (nb, 6), np.float64),
+                carray(_ptr(slots[1]), (nb, 3), np.float64), carray(_ptr(slots[2]), (nb, 9), np.float64),
+                carray(_ptr(slots[3]), (nb, 6), np.float64), carray(_ptr(slots[4]), (nb, 3), np.float64),
+                xfrc,
+            )
+
+        pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(passive.address)
+        _native = (passive, pointer)
+    return _native[1]
+
+
 class ExternalForces:
     """Owner of ``data.xfrc_applied`` during a run, installed as MuJoCo's passive callback.
 
     At every evaluation of the dynamics (every RK4 stage) it writes
-    ``xfrc_applied = loads + orbital(state)``, where ``loads`` are persistent external
-    loads (zero unless a contact model or a user sets them).
+    ``xfrc_applied = loads + orbital(state)``, where ``loads`` (nbody, 6) are external loads
+    held over the physics step (zero unless a contact model or a user sets them). The
+    callback is native code (see ``_native_callback``); ``native=False`` uses a Python
+    callable instead (same numbers; for debugging).
     """
 
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, orbital: OrbitalForces | None):
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, orbital: OrbitalForces | None,
+                 native: bool = True):
         self.data = data
         self.loads = np.zeros((model.nbody, 6))
         self._xfrc = data.xfrc_applied
         self.orbital = orbital
+        self.native = native
         self._active = False
+        if orbital is not None:
+            self._consts, self._bodies = orbital._args[0], orbital._args[1]
+        else:  # every body disabled: the kernel adds nothing
+            self._consts = np.zeros(5)
+            self._bodies = np.zeros((model.nbody, 6))
+        self._arrays = (data.xipos, data.ximat, data.cvel, data.subtree_com, data.xfrc_applied,
+                        self._consts, self._bodies, self.loads)
+        for a in self._arrays:
+            assert a.flags.c_contiguous and a.dtype == np.float64
 
-    def __call__(self, model, data) -> None:  # the mjcb_passive signature
+    def __call__(self, model, data) -> None:  # the mjcb_passive signature (Python path)
         self._xfrc[:] = self.loads
         if self.orbital is not None:
             self.orbital.add_to(self._xfrc)
@@ -162,17 +223,24 @@ class ExternalForces:
         return self.orbital is not None or bool(self.loads.any())
 
     def __enter__(self):
-        if not self.needed:  # nothing to apply: no Python call in the integrator's stages
+        if not self.needed:  # nothing to apply: no call in the integrator's stages
             self._xfrc[:] = 0.0
             return self
         if mujoco.get_mjcb_passive() is not None:
             raise RuntimeError("another passive-force callback is installed (one run at a time per process)")
-        mujoco.set_mjcb_passive(self)
+        if self.native:
+            callback = _native_callback()
+            _SLOTS[0] = self.loads.shape[0]
+            _SLOTS[1:9] = [a.ctypes.data for a in self._arrays]
+        else:
+            callback = self
+        mujoco.set_mjcb_passive(callback)
         self._active = True
         return self
 
     def __exit__(self, *exc):
         if self._active:
             mujoco.set_mjcb_passive(None)
+            _SLOTS[:] = 0
         self._active = False
         return False
