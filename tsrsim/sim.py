@@ -160,9 +160,10 @@ class Simulation:
     # ------------------------------------------------------------------ run
     def _check(self, t_expected: float) -> None:
         d = self.data
-        # MuJoCo resets the data (time -> 0) on a bad acceleration instead of raising; a NaN
-        # or Inf anywhere in the state makes the sums non-finite (cheaper than isfinite().all()).
-        if d.time < t_expected - 1e-9 or not math.isfinite(d.qpos.sum() + d.qvel.sum()):
+        # MuJoCo checks qpos, qvel and qacc for NaN, Inf and huge values at every step and, on
+        # a bad one, warns and resets the data (time -> 0) instead of raising: time going
+        # backwards is the divergence signal (a cheap test; no array reduction per step).
+        if d.time < t_expected - 1e-9:
             for i, w in enumerate(d.warning):
                 if w.number > 0:
                     text = self._warnings[-1] if self._warnings else f"MuJoCo warning (info {w.lastinfo})"

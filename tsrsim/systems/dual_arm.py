@@ -43,6 +43,14 @@ _INTEGRATORS = {
 }
 
 
+def _as_slice(idx: np.ndarray):
+    """A slice equal to the index array ``idx`` when it is contiguous and increasing, else ``idx``."""
+    idx = np.asarray(idx)
+    if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
+        return slice(int(idx[0]), int(idx[0]) + idx.size)
+    return idx
+
+
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
     """The dual-arm model spec with the scenario's target and physics options applied."""
     spec = mujoco.MjSpec.from_file(str(models_dir() / "dual_arm" / "scene.xml"))
@@ -85,9 +93,12 @@ class DualArmSystem:
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ALL_JOINTS]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
         self._dadr = np.array([m.jnt_dofadr[j] for j in jid])
-        self._q_idx = self._qadr[2:]
-        self._v_idx = self._dadr[2:]
-        self._act = np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ACTUATOR_NAMES])
+        self._q_idx = _as_slice(self._qadr[2:])  # slices (views) where contiguous: cheaper
+        self._v_idx = _as_slice(self._dadr[2:])
+        self._qadr_all = _as_slice(self._qadr)
+        self._dadr_all = _as_slice(self._dadr)
+        self._act_idx = None
+        self._act = _as_slice(np.array([mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in ACTUATOR_NAMES]))
         self.body_names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(m.nbody))
         self.base_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "base")
         self.target_id = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "target")
@@ -101,6 +112,7 @@ class DualArmSystem:
         self.torque_limit = -lo  # +inf where unlimited
         self._limited = bool(np.isfinite(self.torque_limit).any())
         self._Mq = np.zeros(m.nv)
+        self._theta_adr = int(self._qadr[2])
         self.theta0 = 0.0
 
     # ------------------------------------------------------------------ state
@@ -131,7 +143,7 @@ class DualArmSystem:
         d = self.data
         mujoco.mj_resetData(self.model, d)
         d.qpos[:], d.qvel[:] = self.initial_qpos_qvel()
-        self.theta0 = float(d.qpos[self._qadr[2]])
+        self.theta0 = float(d.qpos[self._theta_adr])
         mujoco.mj_forward(self.model, d)
 
     def effective_inertia(self, model: mujoco.MjModel | None = None) -> np.ndarray:
@@ -143,7 +155,7 @@ class DualArmSystem:
         mujoco.mj_forward(m, d)
         M = np.zeros((m.nv, m.nv))
         mujoco.mj_fullM(m, d, M)
-        t, c = self._dadr[:2], self._v_idx
+        t, c = self._dadr[:2], self._dadr[2:]
         Mtt, Mtc, Mcc = M[np.ix_(t, t)], M[np.ix_(t, c)], M[np.ix_(c, c)]
         return Mcc - Mtc.T @ np.linalg.solve(Mtt, Mtc)
 
@@ -177,18 +189,18 @@ class DualArmSystem:
         """Compound-system momentum (about its CoM) and energy, from the current forward pass."""
         m, d = self.model, self.data
         mujoco.mj_subtreeVel(m, d)
-        P = self.total_mass * d.subtree_linvel[self.base_id]
-        L = d.subtree_angmom[self.base_id]
+        b = self.base_id
+        P = (self.total_mass * d.subtree_linvel[b]).tolist()
+        L = d.subtree_angmom[b].tolist()
         mujoco.mj_mulM(m, d, self._Mq, d.qvel)
-        ke = 0.5 * float(d.qvel @ self._Mq)
         return {
-            "P": P.tolist(),
-            "L": L.tolist(),
-            "L_z": float(L[2]),
-            "kinetic_energy": ke,
+            "P": P,
+            "L": L,
+            "L_z": L[2],
+            "kinetic_energy": 0.5 * float(d.qvel @ self._Mq),
             "target_rate": float(d.cvel[self.target_id, 2]),
-            "base_attitude_error": float(d.qpos[self._qadr[2]] - self.theta0),
-            "com": d.subtree_com[self.base_id].tolist(),
+            "base_attitude_error": float(d.qpos[self._theta_adr]) - self.theta0,
+            "com": d.subtree_com[b].tolist(),
         }
 
     # -------------------------------------------------------------------- log
@@ -201,19 +213,18 @@ class DualArmSystem:
 
     def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
         d = self.data
-        q = d.qpos[self._qadr].tolist()
-        v = d.qvel[self._dadr].tolist()
+        t = t_ns * 1e-9
         log.write(self._ch_state, t_ns, {
-            "t": t_ns * 1e-9,
-            "q": dict(zip(ALL_JOINTS, q)),
-            "qd": dict(zip(ALL_JOINTS, v)),
+            "t": t,
+            "q": dict(zip(ALL_JOINTS, d.qpos[self._qadr_all].tolist())),
+            "qd": dict(zip(ALL_JOINTS, d.qvel[self._dadr_all].tolist())),
         })
-        log.write(self._ch_cmd, t_ns, {"t": t_ns * 1e-9, "u": dict(zip(ACTUATOR_NAMES, command.tolist()))})
+        log.write(self._ch_cmd, t_ns, {"t": t, "u": dict(zip(ACTUATOR_NAMES, command.tolist()))})
         diag = self.diagnostics()
-        diag["t"] = t_ns * 1e-9
+        diag["t"] = t
         log.write(self._ch_diag, t_ns, diag)
 
     def state_vector(self) -> np.ndarray:
         """(qpos, qvel) of the named joints, for divergence checks and replay."""
         d = self.data
-        return np.concatenate([d.qpos[self._qadr], d.qvel[self._dadr]])
+        return np.concatenate([d.qpos[self._qadr_all], d.qvel[self._dadr_all]])
