@@ -37,4 +37,4 @@ dual_arm:
     base_N_m: null       # the seed applies no limits
     joint_N_m: null
 log:
-  frame_rate_hz: 50.0
+  frame_rate_hz: 25.0   # foxglove.FrameTransforms rate (state is logged every control step)

@@ -89,7 +89,7 @@ class DualArmConfig:
 class LogConfig:
     enabled: bool = spec(True, doc="write an MCAP log")
     path: str | None = spec(None, doc="log file; default runs/<scenario>_<controller>.mcap")
-    frame_rate_hz: float = spec(50.0, doc="rate of foxglove.FrameTransforms / scene messages, Hz", gt=0.0)
+    frame_rate_hz: float = spec(25.0, doc="rate of foxglove.FrameTransforms messages, Hz", gt=0.0)
     chunk_size_bytes: int = spec(262144, doc="MCAP chunk size, bytes", ge=1024)
 
 
