@@ -57,7 +57,7 @@ class _Entry:
 _REGISTRY: dict[str, _Entry] = {}
 
 # Modules imported lazily by available()/make(); each calls register() at import.
-_BUILTIN_MODULES = ("controllers.zero", "controllers.tde", "controllers.tde_asmc")
+_BUILTIN_MODULES = ("controllers.zero", "controllers.tde", "controllers.tde_asmc", "controllers.tc", "controllers.artc")
 
 
 class UnknownControllerError(KeyError):
