@@ -86,7 +86,77 @@ def _sliding_metrics(log: LogContents) -> dict:
     return out
 
 
-_SYSTEM_METRICS = {"dual_arm": dual_arm_metrics}
+def _settle_time(t: np.ndarray, err: np.ndarray, band: float):
+    """First time after which |err| stays within ``band`` to the end (None if outside at the end)."""
+    outside = ~(np.abs(err) <= band)
+    if not outside.any():
+        return float(t[0])
+    if outside[-1]:
+        return None
+    return float(t[np.nonzero(outside)[0][-1] + 1])
+
+
+def tsr_metrics(log: LogContents) -> dict:
+    """Capture metrics of a tethered-space-robot run (issue 5, SPEC 1.5)."""
+    st = _need(log, "/tsr/state")
+    t = np.array([m["t"] for _, m in st])
+    tgt = _need(log, "/tsr/target")
+    r_t = np.array([m["r_O"] for _, m in tgt], dtype=float)
+    yaw = np.array([m["psi_t"] for _, m in tgt], dtype=float)
+    out = {
+        "duration_s": float(t[-1] - t[0]),
+        "target_yaw_final_deg": float(np.degrees(yaw[-1] - yaw[0])),
+        "target_max_dx_m": float(np.max(np.abs(r_t[:, 0] - r_t[0, 0]))),
+        "target_max_displacement_m": float(np.max(np.linalg.norm(r_t - r_t[0], axis=1))),
+    }
+    cmd = log.messages.get("/tsr/command") or []
+    if cmd:
+        out["tension_min_N"] = float(min(m["T"] for _, m in cmd))
+        out["tension_max_N"] = float(max(m["T"] for _, m in cmd))
+    ctrl = log.messages.get("/controller/state") or []
+    if ctrl and "e" in ctrl[0][1]:
+        tc = np.array([m["t"] for _, m in ctrl])
+        e = np.array([m["e"] for _, m in ctrl], dtype=float)  # (l, alpha, psi) errors xi_d - xi
+        out["length_settle_time_s"] = _settle_time(tc, e[:, 0], 0.01)
+        out["alpha_settle_time_s"] = _settle_time(tc, e[:, 1], np.radians(0.01))
+        out["psi_settle_time_s"] = _settle_time(tc, e[:, 2], np.radians(0.01))
+        # Overshoot: the largest excursion of alpha past its reference, opposite to the initial error.
+        e_a = -e[:, 1]  # alpha - alpha_d
+        s0 = np.sign(e_a[0]) if e_a[0] != 0 else 1.0
+        past = -s0 * e_a
+        out["alpha_overshoot_deg"] = float(-s0 * np.degrees(max(0.0, past.max())))
+        tail = tc >= tc[-1] - 5.0
+        out["length_steady_error_m"] = float(np.mean(np.abs(e[tail, 0])))
+        out["alpha_error_final_deg"] = float(np.degrees(e[-1, 1]))
+        out["psi_error_final_deg"] = float(np.degrees(e[-1, 2]))
+    else:
+        out.update(length_settle_time_s=None, alpha_settle_time_s=None, psi_settle_time_s=None)
+    con = log.messages.get("/tsr/contact") or []
+    if con:
+        names = list(con[0][1]["F_N"])
+        tcon = np.array([m["t"] for _, m in con])
+        F = np.array([[m["F_N"][n] for n in names] for _, m in con], dtype=float)  # (k, 7, 3)
+        mag = np.linalg.norm(F[:, :, :2], axis=2)
+        active = mag > 0.0
+        # A contact = an onset (inactive -> active) of a place.
+        onsets = active[1:] & ~active[:-1]
+        counts = onsets.sum(axis=0) + active[0]
+        dt = np.diff(tcon, append=tcon[-1])
+        total = np.linalg.norm(F[:, :, :2].sum(axis=1), axis=1)
+        out["contact_count"] = {n: int(c) for n, c in zip(names, counts)}
+        out["contact_count_after_20s"] = {n: int(c) for n, c in zip(names, onsets[tcon[1:] >= 20.0].sum(axis=0))}
+        out["impact_force_peak_N"] = float(mag.max()) if mag.size else 0.0
+        out["impact_force_peak_by_place_N"] = {n: float(v) for n, v in zip(names, mag.max(axis=0))}
+        out["force_rms_N"] = float(np.sqrt(np.mean(total**2)))
+        out["impulse_total_Ns"] = float(np.sum(mag.sum(axis=1) * dt))
+    cap = log.messages.get("/tsr/capture") or []
+    if cap:
+        out["captured"] = bool(cap[-1][1]["captured"])
+        out["capture_detail"] = cap[-1][1].get("detail", "")
+    return out
+
+
+_SYSTEM_METRICS = {"dual_arm": dual_arm_metrics, "tsr": tsr_metrics}
 
 
 def summarize(path) -> dict:
