@@ -82,11 +82,12 @@ class Simulation:
         orbit = scenario.orbit
         self.orbital = None
         if orbit.enabled:
+            disabled = tuple(orbit.disabled_bodies) + tuple(getattr(self.system, "orbit_disabled_bodies", ()))
             try:
                 self.orbital = OrbitalForces(
                     self.model, self.data,
                     OrbitSettings(orbit.model, orbit.rate_rad_s, orbit.gravity_gradient_torque),
-                    orbit.disabled_bodies,
+                    disabled,
                 )
             except ValueError as exc:
                 raise ScenarioError(scenario.name, "orbit.disabled_bodies", str(exc)) from None
@@ -212,7 +213,10 @@ class Simulation:
         previous_warning = mujoco.get_mju_user_warning()
         mujoco.set_mju_user_warning(lambda msg: self._warnings.append(str(msg).strip()))
         try:
-            with mcaplog.install_sigterm_handler(), self.external:
+            forces = getattr(system, "external_context", lambda ext: ext)(self.external)
+            step = getattr(system, "step", None) or (lambda n: mujoco.mj_step(m, d, n))
+            before = getattr(system, "before_control", None)
+            with mcaplog.install_sigterm_handler(), forces:
                 mujoco.mj_forward(m, d)
                 if log_path is not None:
                     log_path = Path(log_path)
@@ -222,6 +226,8 @@ class Simulation:
                 meas = system.measure(0.0)
                 for k in range(n_steps):
                     t = k * sc.control.period_s
+                    if before is not None:
+                        before(t)
                     u = system.apply(controller.step(t, meas))
                     if record_applied is not None:
                         record_applied(u)  # the saturated command is what acted
@@ -229,7 +235,7 @@ class Simulation:
                         self._log_step(log, k * dt_ns, u, k % frame_every == 0)
                     if states is not None:
                         states.append(system.state_vector())
-                    mujoco.mj_step(m, d, substeps)
+                    step(substeps)
                     mujoco.mj_forward(m, d)
                     t_new = (k + 1) * sc.control.period_s
                     self._check(t_new)
@@ -240,6 +246,8 @@ class Simulation:
                 # The final state, with the last command shown as held.
                 if log is not None:
                     self._log_step(log, n_steps * dt_ns, u, True)
+                    if hasattr(system, "log_final"):
+                        system.log_final(log, n_steps * dt_ns)
                 if states is not None:
                     states.append(system.state_vector())
                 for i, w in enumerate(d.warning):

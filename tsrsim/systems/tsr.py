@@ -1,0 +1,296 @@
+"""The tethered space robot capturing a spinning target (SPEC 1), as a simulated system.
+
+Model: ``tsrsim.systems.tsr_model`` (platform, telescoping tether chain, gripper with three
+jointed fingers, target with its cylinder handle), built from the scenario's ``tsr`` block.
+
+Command space of the capture controllers (``actuator_names``):
+
+=====  =========  =====================================================  =====
+index  name       meaning                                                unit
+=====  =========  =====================================================  =====
+0      T          reel tension, pulls A toward the platform (>= 0)       N
+1      F_x_O      thrust at the gripper centroid, orbital x              N
+2      F_y_O      thrust at the gripper centroid, orbital y              N
+3      tau_z      yaw torque about z                                     N m
+=====  =========  =====================================================  =====
+
+The system maps it to the MuJoCo actuators: ``reel`` (tension), ``thrust_xb``/``thrust_yb``
+(body axes: the orbital force rotated by R(psi)^T) and ``torque_z``. The fingers follow the
+scenario's schedule (``tsr.fingers``) through their position servos, whatever the controller.
+
+Measurements (``TSRMeasurement``): xi = (l, alpha, psi) and rates from the kinematics; the
+handle axis position, velocity and acceleration; the target yaw, rate and acceleration; and the
+wrench of each of the 7 contact places (gripper on target, orbital axes, moment about the
+capture-area centre) from the active contact model.
+"""
+from __future__ import annotations
+
+import math
+
+import mujoco
+import numpy as np
+
+from controllers.base import TSRMeasurement
+from tsrsim import contact as contact_models
+from tsrsim.scenario import Scenario
+from tsrsim.systems import tsr_model as tm
+
+COORD_NAMES = ("l", "alpha", "psi")
+ACTUATOR_NAMES = ("T", "F_x_O", "F_y_O", "tau_z")
+PLACE_NAMES = tuple(p.name for p in contact_models.TSR_PLACES)
+
+
+def params_from_scenario(sc: Scenario):
+    """(TetherParams, GripperParams, TargetParams) of the scenario's ``tsr`` block."""
+    cfg = sc.tsr
+    ini, fing = cfg.initial, cfg.fingers
+    tether = tm.TetherParams(
+        n_segments=cfg.tether.n_segments, joint=cfg.tether.joint, rho_kg_m=cfg.tether.rho_kg_m,
+        radius_m=cfg.tether.radius_m, length_m=ini.l_m, initial_alpha_rad=math.radians(ini.alpha_deg),
+        initial_ldot_m_s=ini.l_dot_m_s, initial_alphadot_rad_s=math.radians(ini.alpha_dot_deg_s),
+        tension_max_N=cfg.actuators.tension_max_N if cfg.actuators.tension_max_N is not None else math.inf,
+    )
+    closed = tm.GAMMA_CLOSED if fing.gamma1_closed_deg is None else math.radians(fing.gamma1_closed_deg)
+    gripper = tm.GripperParams(
+        mass_kg=cfg.gripper.mass_kg, I_z=cfg.gripper.I_z_kg_m2, d_b=tuple(cfg.gripper.d_b_m),
+        gamma_closed_rad=closed,
+        initial_gamma_rad=(math.radians(fing.gamma1_start_deg), math.radians(fing.gamma2_deg)),
+        initial_psi_rad=math.radians(ini.psi_deg), initial_psidot_rad_s=math.radians(ini.psi_dot_deg_s),
+    )
+    tgt = cfg.target
+    target = tm.TargetParams(
+        mass_kg=tgt.mass_kg, inertia=tuple(tgt.inertia_kg_m2), position=tuple(tgt.position_m),
+        velocity=tuple(tgt.velocity_m_s), yaw_rad=math.radians(tgt.yaw_deg),
+        spin_rad_s=math.radians(tgt.spin_deg_s),
+    )
+    return tether, gripper, target
+
+
+def compile_model(sc: Scenario):
+    """(model, xml, pair parameters) of the scenario, with its contact model's collisions."""
+    tether, gripper, target = params_from_scenario(sc)
+    native = sc.tsr.contact.model == "mujoco"
+    spec = tm.build_tsr_spec(tether, gripper, target, mujoco_contact=native,
+                             timestep=sc.physics.timestep_s, integrator=sc.physics.integrator)
+    pairs = None
+    if native:
+        c = sc.tsr.contact
+        pairs = contact_models.add_mujoco_pairs(spec, k_N_m=c.k_N_m, c_N_s_m=c.c_N_s_m, friction=c.friction)
+    model = spec.compile()
+    return model, spec.to_xml(), pairs
+
+
+def _yaw(R) -> float:
+    return math.atan2(R[3], R[0])
+
+
+def _mrp(quat) -> np.ndarray:
+    """Modified Rodrigues parameters of a unit quaternion (w, x, y, z), |sigma| <= 1."""
+    w, x, y, z = quat
+    if w < 0:
+        w, x, y, z = -w, -x, -y, -z
+    return np.array([x, y, z]) / (1.0 + w)
+
+
+class TSRSystem:
+    """Tethered space robot + target: model, measurements, command mapping, logging."""
+
+    name = "tsr"
+    state_topic = "/tsr/state"
+    coord_names = COORD_NAMES
+    actuator_names = ACTUATOR_NAMES
+
+    def __init__(self, scenario: Scenario, model: mujoco.MjModel | None = None):
+        self.scenario = scenario
+        self.tether, self.gripper, self.target = params_from_scenario(scenario)
+        self.pair_params = None
+        if model is None:
+            model, self.model_xml, self.pair_params = compile_model(scenario)
+        else:
+            self.model_xml = None
+        self.model = m = model
+        self.data = mujoco.MjData(model)
+        cfg = scenario.tsr
+        self.contact_kind = cfg.contact.model
+        if self.contact_kind == "analytic":
+            self.contact = contact_models.AnalyticContact(
+                m, self.data, k_g=cfg.contact.k_N_m, k_c=cfg.contact.c_N_s_m, reference_site="capture_center")
+        else:
+            self.contact = contact_models.MujocoContact(m, reference_site="capture_center")
+        self.orbit_disabled_bodies = ("platform",) + (() if cfg.target.orbital_forcing else ("target",))
+        aid = lambda n: mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_ACTUATOR, n)  # noqa: E731
+        self._reel, self._txb, self._tyb, self._tz = (aid(n) for n in (tm.REEL_NAME, *tm.THRUST_NAMES))
+        self._servos = np.array([aid(n) for n in tm.SERVO_NAMES])
+        self._gripper_id = m.body("gripper").id
+        self._target_id = m.body("target").id
+        self._handle_site = m.site("handle_center").id
+        self._capture_site = m.site("capture_center").id
+        self._finger_qadr = np.array([m.jnt_qposadr[m.joint(j).id] for j in tm.FINGER_JOINTS])
+        self._t_start = cfg.fingers.start_s
+        self._rate = math.radians(cfg.fingers.gamma1_rate_deg_s)
+        lim = cfg.actuators
+        self._F_max, self._tau_max = lim.thrust_max_N, lim.torque_max_N_m
+        self._acc6 = np.zeros(6)
+        self._vel6 = np.zeros(6)
+        self.body_names = tuple(mujoco.mj_id2name(m, mujoco.mjtObj.mjOBJ_BODY, i) for i in range(m.nbody))
+        self.state_names = tuple(f"q{i}" for i in range(m.nq)) + tuple(f"qd{i}" for i in range(m.nv))
+        self._psi_t_unwrapped = 0.0
+        self._psi_t_last = 0.0
+        self._report = None
+
+    # ------------------------------------------------------------------ state
+    def reset(self) -> None:
+        ini = self.scenario.tsr.initial
+        tm.initial_state(self.model, self.data, self.tether, self.gripper, self.target,
+                         l=ini.l_m, alpha=math.radians(ini.alpha_deg), psi=math.radians(ini.psi_deg),
+                         ldot=ini.l_dot_m_s, alphadot=math.radians(ini.alpha_dot_deg_s),
+                         psidot=math.radians(ini.psi_dot_deg_s))
+        self._psi_t_last = self._psi_t_unwrapped = _yaw(self.data.xmat[self._target_id])
+        self._report = None
+
+    def controller_extra(self) -> dict:
+        nom = self.scenario.tsr.nominal
+        return {
+            "nominal": {"m": nom.mass_kg, "I_z": nom.I_z_kg_m2, "d_b": tuple(nom.d_b_m),
+                        "rho": self.scenario.tsr.tether.rho_kg_m, "w": self.scenario.orbit.rate_rad_s},
+            "h": tm.H_B,
+            "tension_min_N": self.scenario.tsr.actuators.tension_min_N,
+        }
+
+    # ------------------------------------------------------------- stepping
+    def external_context(self, external):
+        """Analytic contact forces are evaluated at every integrator stage (per-stage callback)."""
+        if self.contact_kind == "analytic":
+            return contact_models.PerStageCallback(self.contact, external)
+        return external
+
+    def before_control(self, t: float) -> None:
+        """Finger servo commands of the schedule (SPEC 1.4) at time ``t``."""
+        tau = max(0.0, t - self._t_start)
+        self.data.ctrl[self._servos] = tm.finger_targets(tau, self.gripper, rate=self._rate)
+
+    def finger_angles(self) -> np.ndarray:
+        return self.data.qpos[self._finger_qadr].copy()
+
+    # ------------------------------------------------------------ measurement
+    def _target_yaw(self) -> float:
+        psi = _yaw(self.data.xmat[self._target_id])
+        d = (psi - self._psi_t_last + math.pi) % (2 * math.pi) - math.pi
+        self._psi_t_unwrapped += d
+        self._psi_t_last = psi
+        return self._psi_t_unwrapped
+
+    def measure(self, t: float) -> TSRMeasurement:
+        m, d = self.model, self.data
+        c = tm.tether_coordinates(m, d)
+        mujoco.mj_rnePostConstraint(m, d)  # cacc for the accelerations below
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
+        v_h = self._vel6[3:5].copy()
+        mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._acc6, 0)
+        a_h = self._acc6[3:5].copy()
+        mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, self._target_id, self._acc6, 0)
+        psidd_t = float(self._acc6[2])
+        self._report = rep = self.contact.report(m, d)
+        return TSRMeasurement(
+            t=t, xi=np.array([c.l, c.alpha, c.psi]), xid=np.array([c.ldot, c.alphadot, c.psidot]),
+            r_handle_O=d.site_xpos[self._handle_site][:2].copy(), v_handle_O=v_h, a_handle_O=a_h,
+            psi_t=self._target_yaw(), psid_t=float(d.cvel[self._target_id][2]), psidd_t=psidd_t,
+            contact_wrench_O=np.array(rep.wrench_O), contact_names=PLACE_NAMES,
+        )
+
+    def apply(self, command: np.ndarray) -> np.ndarray:
+        """Map (T, F_x_O, F_y_O, tau_z) to the actuators (limits applied); returns what acts."""
+        u = np.array(command, dtype=float)
+        if u.shape != (4,):
+            raise ValueError(f"command: expected shape (4,) = (T, F_x_O, F_y_O, tau_z), got {u.shape}")
+        lo, hi = self.model.actuator_ctrlrange[self._reel]
+        u[0] = min(max(u[0], lo), hi)  # the reel can only pull
+        if self._F_max is not None:
+            n = math.hypot(u[1], u[2])
+            if n > self._F_max:
+                u[1:3] *= self._F_max / n
+        if self._tau_max is not None:
+            u[3] = min(max(u[3], -self._tau_max), self._tau_max)
+        R = self.data.xmat[self._gripper_id]  # body -> world, row-major
+        d = self.data
+        d.ctrl[self._reel] = u[0]
+        d.ctrl[self._txb] = R[0] * u[1] + R[3] * u[2]  # R^T F
+        d.ctrl[self._tyb] = R[1] * u[1] + R[4] * u[2]
+        d.ctrl[self._tz] = u[3]
+        return u
+
+    def state_vector(self) -> np.ndarray:
+        return np.concatenate([self.data.qpos, self.data.qvel])
+
+    # -------------------------------------------------------------------- log
+    def log_channels(self, log) -> None:
+        from tsrsim import schemas
+
+        self._ch_state = log.channel("/tsr/state", "tsrsim.TSRState", schemas.TSR_STATE_SCHEMA)
+        self._ch_target = log.channel("/tsr/target", "tsrsim.TSRTarget", schemas.TSR_TARGET_SCHEMA)
+        self._ch_cmd = log.channel("/tsr/command", "tsrsim.TSRCommand", schemas.TSR_COMMAND_SCHEMA)
+        self._ch_contact = log.channel("/tsr/contact", "tsrsim.Contact", schemas.contact_schema(PLACE_NAMES))
+        self._ch_capture = log.channel("/tsr/capture", "tsrsim.Capture", schemas.CAPTURE_SCHEMA)
+
+    def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
+        m, d = self.model, self.data
+        t = t_ns * 1e-9
+        c = tm.tether_coordinates(m, d)
+        log.write(self._ch_state, t_ns, {
+            "t": t,
+            "xi": {"l": c.l, "alpha": c.alpha, "psi": c.psi},
+            "xid": {"l": c.ldot, "alpha": c.alphadot, "psi": c.psidot},
+            "gamma": dict(zip(tm.FINGER_JOINTS, d.qpos[self._finger_qadr].tolist())),
+            "q": {f"q{i}": v for i, v in enumerate(d.qpos.tolist())},
+            "qd": {f"qd{i}": v for i, v in enumerate(d.qvel.tolist())},
+        })
+        tid = self._target_id
+        quat = d.xquat[tid]
+        log.write(self._ch_target, t_ns, {
+            "t": t,
+            "r_O": d.xipos[tid].tolist(),
+            "v_O": d.cvel[tid][3:].tolist(),
+            "sigma": _mrp(quat).tolist(),
+            "psi_t": self._psi_t_unwrapped,
+            "omega_z": float(d.cvel[tid][2]),
+            "handle_O": d.site_xpos[self._handle_site].tolist(),
+        })
+        log.write(self._ch_cmd, t_ns, {
+            "t": t, "T": float(command[0]), "F_O": [float(command[1]), float(command[2])],
+            "tau_z": float(command[3]),
+            "finger_ctrl": dict(zip(tm.SERVO_NAMES, d.ctrl[self._servos].tolist())),
+        })
+        rep = self._report if self._report is not None else self.contact.report(m, d)
+        log.write(self._ch_contact, t_ns, {
+            "t": t,
+            "F_N": {n: w for n, w in zip(PLACE_NAMES, np.asarray(rep.wrench_O).tolist())},
+            "active": dict(zip(PLACE_NAMES, [bool(a) for a in rep.active])),
+            "penetration_m": dict(zip(PLACE_NAMES, np.asarray(rep.penetration).tolist())),
+        })
+
+    def log_final(self, log, t_ns: int) -> None:
+        ok, detail = self.capture_outcome()
+        log.write(self._ch_capture, t_ns, {"t": t_ns * 1e-9, "captured": ok, "detail": detail})
+
+    # ---------------------------------------------------------------- outcome
+    def capture_outcome(self) -> tuple[bool, str]:
+        """Captured = fingers closed to their limit, the handle axis inside the finger cage
+        (within 2 handle radii of the capture centre, in the gripper plane) and small relative
+        motion (< 0.05 m/s, < 2 deg/s)."""
+        m, d = self.model, self.data
+        g = self.finger_angles()
+        closed = abs(g[0] - self.gripper.gamma_closed_rad) < math.radians(2.0)
+        R = d.xmat[self._gripper_id].reshape(3, 3)
+        rel = R.T @ (d.site_xpos[self._handle_site] - d.site_xpos[self._capture_site])
+        inside = math.hypot(rel[0], rel[1]) < 2 * 0.05
+        v_rel = np.zeros(6)
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
+        v_rel[:] = self._vel6
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._capture_site, self._vel6, 0)
+        dv = float(np.linalg.norm(v_rel[3:5] - self._vel6[3:5]))
+        dw = abs(float(d.cvel[self._target_id][2] - d.cvel[self._gripper_id][2]))
+        slow = dv < 0.05 and dw < math.radians(2.0)
+        detail = (f"fingers {'closed' if closed else 'open'} (gamma1 {math.degrees(g[0]):.1f} deg), handle "
+                  f"{math.hypot(rel[0], rel[1]) * 1000:.1f} mm from the capture centre, relative speed "
+                  f"{dv:.3f} m/s, {math.degrees(dw):.2f} deg/s")
+        return bool(closed and inside and slow), detail
