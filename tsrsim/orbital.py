@@ -144,7 +144,7 @@ class OrbitalForces:
 # address is a constant of the compiled function (hence compiled once per process, ~0.7 s,
 # not cached on disk).
 
-_SLOTS = np.zeros(16, dtype=np.int64)  # nbody, then the addresses of the arrays below
+_SLOTS = np.zeros(32, dtype=np.int64)  # nbody, then the addresses of the arrays below
 _SLOTS_ADDR = int(_SLOTS.ctypes.data)
 _native = None  # (numba cfunc, ctypes pointer), built on first use
 
@@ -157,6 +157,8 @@ def _native_callback():
         from numba import carray, cfunc, types
         from numba.extending import intrinsic
 
+        from tsrsim.contact import _OUT_COLS, _analytic_kernel
+
         @intrinsic
         def _ptr(typingctx, addr):
             def codegen(context, builder, signature, args):
@@ -165,7 +167,7 @@ def _native_callback():
 
         @cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
         def passive(m, d):  # pragma: no cover - native
-            slots = carray(_ptr(_SLOTS_ADDR), (16,), np.int64)
+            slots = carray(_ptr(_SLOTS_ADDR), (32,), np.int64)
             nb = slots[0]
             xfrc = carray(_ptr(slots[5]), (nb, 6), np.float64)
             loads = carray(_ptr(slots[8]), (nb, 6), np.float64)
@@ -178,6 +180,19 @@ def _native_callback():
                 carray(_ptr(slots[3]), (nb, 6), np.float64), carray(_ptr(slots[4]), (nb, 3), np.float64),
                 xfrc,
             )
+            if slots[9] != 0:  # analytic contact, evaluated at this stage's state
+                npl, ng = slots[10], slots[11]
+                contrib = carray(_ptr(slots[17]), (nb, 6), np.float64)
+                _analytic_kernel(
+                    carray(_ptr(slots[12]), (npl, 7), np.int64), carray(_ptr(slots[13]), (npl, 19), np.float64),
+                    carray(_ptr(slots[14]), (ng, 3), np.float64), carray(_ptr(slots[15]), (ng, 9), np.float64),
+                    carray(_ptr(slots[1]), (nb, 3), np.float64), carray(_ptr(slots[3]), (nb, 6), np.float64),
+                    carray(_ptr(slots[4]), (nb, 3), np.float64), carray(_ptr(slots[16]), (npl, _OUT_COLS), np.float64),
+                    contrib,
+                )
+                for b in range(nb):
+                    for k in range(6):
+                        xfrc[b, k] += contrib[b, k]
 
         pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(passive.address)
         _native = (passive, pointer)
@@ -195,8 +210,10 @@ class ExternalForces:
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, orbital: OrbitalForces | None,
-                 native: bool = True):
+                 native: bool = True, contact=None):
         self.data = data
+        #: an analytic contact model (tsrsim.contact.AnalyticContact) evaluated at every stage
+        self.contact = contact
         self.loads = np.zeros((model.nbody, 6))
         self._xfrc = data.xfrc_applied
         self.orbital = orbital
@@ -216,11 +233,14 @@ class ExternalForces:
         self._xfrc[:] = self.loads
         if self.orbital is not None:
             self.orbital.add_to(self._xfrc)
+        if self.contact is not None:
+            self.contact.evaluate()
+            self._xfrc += self.contact.contrib
 
     @property
     def needed(self) -> bool:
         """Whether the callback has anything to do (orbital forces or non-zero loads)."""
-        return self.orbital is not None or bool(self.loads.any())
+        return self.orbital is not None or self.contact is not None or bool(self.loads.any())
 
     def __enter__(self):
         if not self.needed:  # nothing to apply: no call in the integrator's stages
@@ -232,6 +252,13 @@ class ExternalForces:
             callback = _native_callback()
             _SLOTS[0] = self.loads.shape[0]
             _SLOTS[1:9] = [a.ctypes.data for a in self._arrays]
+            c = self.contact
+            if c is not None:
+                arrays = (c._tab, c._ftab, self.data.geom_xpos, self.data.geom_xmat, c.out, c.contrib)
+                for a in arrays:
+                    assert a.flags.c_contiguous
+                _SLOTS[9:12] = [1, c._tab.shape[0], self.data.geom_xpos.shape[0]]
+                _SLOTS[12:18] = [a.ctypes.data for a in arrays]
         else:
             callback = self
         mujoco.set_mjcb_passive(callback)

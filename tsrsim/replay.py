@@ -58,7 +58,10 @@ def replay(path, verify: bool = True) -> dict:
         raise LogError(f"{path}: no messages on '{topic}' to compare with")
     duration = logged[-1][0] * 1e-9
     result = sim.run(None, duration=duration, record_states=True)
-    ref = np.array([list(m["q"].values()) + list(m["qd"].values()) for _, m in logged], dtype=float)
+    def flat(v):  # named (dict) or positional (list) state
+        return list(v.values()) if isinstance(v, dict) else list(v)
+
+    ref = np.array([flat(m["q"]) + flat(m["qd"]) for _, m in logged], dtype=float)
     n = min(len(ref), len(result.states))
     diff = np.abs(result.states[:n] - ref[:n])
     return {

@@ -159,9 +159,10 @@ class TSRSystem:
 
     # ------------------------------------------------------------- stepping
     def external_context(self, external):
-        """Analytic contact forces are evaluated at every integrator stage (per-stage callback)."""
+        """Analytic contact forces are evaluated at every integrator stage, in the same native
+        passive callback as the orbital forces (tsrsim.orbital.ExternalForces)."""
         if self.contact_kind == "analytic":
-            return contact_models.PerStageCallback(self.contact, external)
+            external.contact = self.contact
         return external
 
     def before_control(self, t: float) -> None:
@@ -241,8 +242,8 @@ class TSRSystem:
             "xi": {"l": c.l, "alpha": c.alpha, "psi": c.psi},
             "xid": {"l": c.ldot, "alpha": c.alphadot, "psi": c.psidot},
             "gamma": dict(zip(tm.FINGER_JOINTS, d.qpos[self._finger_qadr].tolist())),
-            "q": {f"q{i}": v for i, v in enumerate(d.qpos.tolist())},
-            "qd": {f"qd{i}": v for i, v in enumerate(d.qvel.tolist())},
+            "q": d.qpos.tolist(),  # the full MuJoCo state (replay --verify compares it)
+            "qd": d.qvel.tolist(),
         })
         tid = self._target_id
         quat = d.xquat[tid]
