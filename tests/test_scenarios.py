@@ -105,3 +105,11 @@ def test_round_trip_through_yaml(tmp_path):
     p = tmp_path / "resolved.yaml"
     p.write_text(sc.to_yaml())
     assert load_scenario(p) == sc
+
+
+def test_exponent_floats_without_a_dot_are_numbers():
+    """PyYAML reads 1e-9 as a string (YAML 1.1); a float key accepts it as YAML 1.2 does."""
+    sc = load_scenario("vbar_capture", ["tsr.tether.rho_kg_m=1e-9"])
+    assert sc.tsr.tether.rho_kg_m == 1e-9
+    with pytest.raises(ScenarioError, match="expected a number"):
+        load_scenario("vbar_capture", ["tsr.tether.rho_kg_m=1e-9x"])

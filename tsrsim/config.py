@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
 import types
 import typing
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
@@ -23,6 +24,7 @@ from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 from tsrsim.errors import ScenarioError
 
 _MISSING = dataclasses.MISSING
+_YAML12_FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)")
 
 
 def spec(default=_MISSING, *, doc: str = "", default_factory=_MISSING, **bounds):
@@ -106,6 +108,8 @@ def _convert(tp, value, source: str, key: str):
             return value
         raise ScenarioError(source, key, f"expected an integer, got {value!r}")
     if tp is float:
+        if isinstance(value, str) and _YAML12_FLOAT.fullmatch(value.strip()):
+            value = float(value)  # PyYAML (YAML 1.1) reads 1e-9 as a string; YAML 1.2 as a number
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             f = float(value)
             if not math.isfinite(f):
