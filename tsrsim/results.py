@@ -191,9 +191,147 @@ def detumble_results(out: Path, runs_dir: Path, duration: float | None, torque_l
     return rows
 
 
+# SPEC 1.5: what the seed reports for the -V-bar capture (Figs. 9.6-9.24).
+SEED_CAPTURE = {
+    "artc": {"psi_settle_time_s": 15.0, "alpha_settle_time_s": 33.0, "alpha_overshoot_deg": -0.069,
+             "length_settle_time_s": 13.0, "length_steady_error_m": None, "target_yaw_final_deg": 35.0,
+             "target_max_dx_m": 0.77},
+    "tc": {"psi_settle_time_s": 44.0, "alpha_settle_time_s": 40.0, "alpha_overshoot_deg": -0.083,
+           "length_settle_time_s": 33.0, "length_steady_error_m": 0.035, "target_yaw_final_deg": 16.0,
+           "target_max_dx_m": 0.62},
+}
+
+CAPTURE_KEYS = ("psi_settle_time_s", "alpha_settle_time_s", "alpha_overshoot_deg", "length_settle_time_s",
+                "length_steady_error_m", "target_yaw_final_deg", "target_max_dx_m")
+
+
+def capture_variants() -> list[Variant]:
+    out = []
+    for contact in ("analytic", "mujoco"):
+        for ctrl in ("artc", "tc"):
+            out.append(Variant("vbar_capture", f"{ctrl} {contact}",
+                               (f"controller.name={ctrl}", "controller.params={}", f"tsr.contact.model={contact}")))
+    # RBF sensitivity (SPEC 1.4: centres, widths and count are ours): ARTC, analytic contact.
+    for label, params in (("artc sigma=1", "{rbf_sigma: 1.0}"), ("artc sigma=4", "{rbf_sigma: 4.0}"),
+                          ("artc 3^6 grid", "{rbf_levels: 3}"), ("artc 64 random", "{rbf_centres: random}"),
+                          ("artc no adaptation", "{F_rho: 1.0e-12}")):
+        out.append(Variant("vbar_capture", label, ("controller.name=artc", f"controller.params={params}",
+                                                    "tsr.contact.model=analytic")))
+    out.append(Variant("vbar_capture", "none analytic", ("controller.name=none", "controller.params={}",
+                                                         "tsr.contact.model=analytic")))
+    return out
+
+
+def _capture_table(rows) -> list[str]:
+    head = ("| run | status | psi settle (s) | alpha settle (s) | alpha overshoot (deg) | l settle (s) | "
+            "l steady error (m) | contacts (all / after 20 s) | peak force (N) | impulse (N s) | "
+            "target yaw final (deg) | target max dx (m) | min tension (N) | captured |")
+    lines = [head, "|" + "---|" * 14]
+    for key, seed in SEED_CAPTURE.items():
+        lines.append(f"| seed {key.upper()} | - | {_fmt(seed['psi_settle_time_s'])} | {_fmt(seed['alpha_settle_time_s'])} | "
+                     f"{_fmt(seed['alpha_overshoot_deg'])} | {_fmt(seed['length_settle_time_s'])} | "
+                     f"{_fmt(seed['length_steady_error_m']) if seed['length_steady_error_m'] else '-'} | "
+                     f"{'mainly a0a1, b0b1, c1c2' if key == 'artc' else 'more after 20 s'} | - | - | "
+                     f"{_fmt(seed['target_yaw_final_deg'])} | {_fmt(seed['target_max_dx_m'])} | - | - |")
+    for m in rows:
+        v = m["variant"]
+        cc = m.get("contact_count") or {}
+        late = m.get("contact_count_after_20s") or {}
+        lines.append(
+            f"| {v.label} | {m['status']} | {_fmt(m.get('psi_settle_time_s'))} | {_fmt(m.get('alpha_settle_time_s'))} | "
+            f"{_fmt(m.get('alpha_overshoot_deg'))} | {_fmt(m.get('length_settle_time_s'))} | "
+            f"{_fmt(m.get('length_steady_error_m'))} | {sum(cc.values())} / {sum(late.values())} | "
+            f"{_fmt(m.get('impact_force_peak_N'))} | {_fmt(m.get('impulse_total_Ns'))} | "
+            f"{_fmt(m.get('target_yaw_final_deg'))} | {_fmt(m.get('target_max_dx_m'))} | "
+            f"{_fmt(m.get('tension_min_N'))} | {'yes' if m.get('captured') else 'no'} |")
+    return lines
+
+
+def _earlier(a, b) -> bool | None:
+    """a settles before b (None: undecidable)."""
+    if a is None and b is None:
+        return None
+    if a is None:
+        return False
+    if b is None:
+        return True
+    return a < b
+
+
+def _capture_sentences(rows) -> list[str]:
+    by = {m["variant"].label: m for m in rows}
+    out = []
+    for contact in ("analytic", "mujoco"):
+        a, t = by.get(f"artc {contact}"), by.get(f"tc {contact}")
+        if a is None or t is None:
+            continue
+        for key, what in (("psi_settle_time_s", "psi"), ("alpha_settle_time_s", "alpha"),
+                          ("length_settle_time_s", "l")):
+            e = _earlier(a.get(key), t.get(key))
+            verdict = {True: "ARTC settles first, as the seed reports",
+                       False: "TC settles first or ARTC never does: this differs from the seed",
+                       None: "neither settles within its band in the run: the seed's ordering is not tested"}[e]
+            out.append(f"* {contact} contact, {what} (band 0.01 deg / 0.01 m): ARTC {_fmt(a.get(key))} s, "
+                       f"TC {_fmt(t.get(key))} s; {verdict}.")
+        la = sum((a.get("contact_count_after_20s") or {}).values())
+        lt = sum((t.get("contact_count_after_20s") or {}).values())
+        out.append(f"* {contact} contact, collisions after 20 s: ARTC {la}, TC {lt} "
+                   f"({'fewer for ARTC, as the seed reports' if la < lt else 'not fewer for ARTC: differs from the seed'}).")
+        out.append(f"* {contact} contact, capture outcome: ARTC {'caged' if a.get('captured') else 'not caged'} "
+                   f"({a.get('capture_detail', '')}); TC {'caged' if t.get('captured') else 'not caged'} "
+                   f"({t.get('capture_detail', '')}).")
+    out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
+               "density and the control period are not given (SPEC 1.1-1.4, docs/decisions.md), so the "
+               "numbers differ; the seed's alpha band (0.01 deg) is very tight for the seed's gain K_2 = 4.5 on "
+               "Q_alpha / l (an alpha stiffness of about 2 N/rad against ~5000 kg m of inertia).")
+    sens = [m for m in rows if m["variant"].label.startswith("artc ") and m["variant"].label not in
+            ("artc analytic", "artc mujoco")]
+    if sens:
+        out.append("* RBF sensitivity (ARTC, analytic contact): " + "; ".join(
+            f"{m['variant'].label}: psi settle {_fmt(m.get('psi_settle_time_s'))} s, l settle "
+            f"{_fmt(m.get('length_settle_time_s'))} s, alpha error final {_fmt(m.get('alpha_error_final_deg'))} deg"
+            for m in sens) + ".")
+    return out
+
+
+def capture_results(out: Path, runs_dir: Path, duration: float | None, echo=print) -> list[dict]:
+    rows = []
+    for v in capture_variants():
+        overrides = list(v.overrides) + ([f"duration_s={duration}"] if duration else [])
+        sc = load_scenario(v.scenario, overrides)
+        path = runs_dir / f"{v.stem}.mcap"
+        res = Simulation(sc).run(path)
+        m = summarize(path)
+        m.update(variant=v, status=res.status, t_end=res.t_end)
+        echo(f"  {v.label:<22} {res.status:<10} psi settle {_fmt(m.get('psi_settle_time_s'))} s, "
+             f"l settle {_fmt(m.get('length_settle_time_s'))} s, captured {m.get('captured')}, "
+             f"{res.wall_time_s:.1f} s wall")
+        rows.append(m)
+    sc = load_scenario("vbar_capture")
+    vers = versions()
+    cmd = "tsrsim results capture" + (f" --duration {duration:g}" if duration else "")
+    body = [
+        "## Tethered space robot, -V-bar capture (seed 000, SPEC 1)",
+        "",
+        f"Command: `{cmd}`; {duration or sc.duration_s:g} s per run, dt {sc.physics.timestep_s:g} s "
+        f"{sc.physics.integrator}, control period {sc.control.period_s:g} s, tether N = {sc.tsr.tether.n_segments} "
+        f"({sc.tsr.tether.joint}), rho = {sc.tsr.tether.rho_kg_m:g} kg/m, k_g = {sc.tsr.contact.k_N_m:g} N/m. "
+        f"tsrsim {vers['tsrsim']}, MuJoCo {vers['mujoco']}. Settling: errors xi_d - xi within 0.01 deg "
+        "(psi, alpha) or 0.01 m (l) from that time to the end. The seed's rows are SPEC 1.5.",
+        "",
+        *_capture_table(rows),
+        "",
+        "Where ours differ from the seed, and why:",
+        "",
+        *_capture_sentences(rows),
+    ]
+    write_section(out, "capture", body)
+    return rows
+
+
 def add_cli(sub) -> None:
     p = sub.add_parser("results", help="run a seed's reproduction matrix and write docs/results.md")
-    p.add_argument("which", choices=["detumble"], help="which seed's results")
+    p.add_argument("which", choices=["detumble", "capture"], help="which seed's results")
     p.add_argument("--out", default="docs/results.md")
     p.add_argument("--runs", default="runs/results", help="directory for the logs")
     p.add_argument("--duration", type=float, default=None, help="override every run's duration, s")
@@ -205,6 +343,9 @@ def add_cli(sub) -> None:
 def _cmd(args) -> int:
     out, runs = Path(args.out), Path(args.runs)
     print(f"running the {args.which} matrix into {runs}/ ...")
-    detumble_results(out, runs, args.duration, args.torque_limit)
+    if args.which == "detumble":
+        detumble_results(out, runs, args.duration, args.torque_limit)
+    else:
+        capture_results(out, runs, args.duration)
     print(f"wrote {out}")
     return 0
