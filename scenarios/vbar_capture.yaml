@@ -8,7 +8,7 @@ description: tethered gripper captures a spinning 500 kg target by its handle (-
 seed: 0
 duration_s: 60.0
 physics:
-  timestep_s: 0.002      # RK4: capture metrics within 1e-4 of 1 ms (docs/decisions.md)
+  timestep_s: 0.005      # RK4: capture metrics within 2e-4 of 1 ms and 2 ms (docs/decisions.md)
   integrator: RK4
 control:
   period_s: 0.01         # the seed does not give one; 100 Hz
