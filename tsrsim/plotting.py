@@ -540,3 +540,6 @@ def add_cli(sub) -> None:
     p.add_argument("--label", action="append", metavar="NAME",
                    help="legend name of a log, once per log in order (default: <scenario> / <controller>)")
     p.set_defaults(fn=cmd_plot)
+
+
+from tsrsim import plotting_tsr  # noqa: E402,F401  (registers the tsr figures)

@@ -147,9 +147,9 @@ class Simulation:
         log.write(self._ch_scene, 0, self._frames.scene_update({"sec": mcaplog.RUN_EPOCH_NS // 10**9, "nsec": 0}))
         return log
 
-    def _log_step(self, log, t_ns: int, u: np.ndarray, frames: bool) -> None:
+    def _log_step(self, log, t_ns: int, u: np.ndarray, frames: bool, controller_state: bool = True) -> None:
         self.system.log_step(log, t_ns, u)
-        if self._ch_ctrl is not None:
+        if self._ch_ctrl is not None and controller_state:
             st = self.controller.state()
             keys = getattr(self.controller, "log_keys", None)
             msg = {k: st[k] for k in keys} if keys else st
@@ -245,7 +245,8 @@ class Simulation:
                 k = n_steps
                 # The final state, with the last command shown as held.
                 if log is not None:
-                    self._log_step(log, n_steps * dt_ns, u, True)
+                    # The controller has not seen this state: no controller message for it.
+                    self._log_step(log, n_steps * dt_ns, u, True, controller_state=False)
                     if hasattr(system, "log_final"):
                         system.log_final(log, n_steps * dt_ns)
                 if states is not None:
