@@ -110,8 +110,8 @@ def test_derived_quantities_agree_with_the_simulator(logs):
 
     tc, xid_d = plotting_tsr.desired_rates(run)
     t_ctrl, xi_d = run.series("/controller/state", "xi_d", 3)
-    assert np.array_equal(tc, t_ctrl[:-1])  # the final message repeats the last step's state
-    numeric = np.gradient(xi_d[:-1], tc, axis=0)[1:-1]  # central differences of the logged xi_d
+    assert np.array_equal(tc, t_ctrl)
+    numeric = np.gradient(xi_d, tc, axis=0)[1:-1]  # central differences of the logged xi_d
     err = np.median(np.abs(numeric - xid_d[1:-1]), axis=0)
     assert (err < 0.02 * np.median(np.abs(xid_d), axis=0)).all(), err
     assert plotting_tsr._BAND == {"l": 0.01, "alpha": 0.01, "psi": 0.01}

@@ -140,10 +140,6 @@ def desired_rates(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
     tc, e = _ctrl(run, "e")
     _, r = _ctrl(run, "r")
     t, xid = _xid(run)
-    if len(tc) > 1 and np.array_equal(e[-1], e[-2]) and np.array_equal(r[-1], r[-2]):
-        # The log's final message repeats the last step's controller state beside the state
-        # one period later (tsrsim.sim: the last command shown as held): no pair for xi'.
-        tc, e, r = tc[:-1], e[:-1], r[:-1]
     if len(t) == 0 or len(tc) == 0:
         return None
     measured = np.stack([np.interp(tc, t, xid[:, i]) for i in range(3)], axis=1)
