@@ -1,10 +1,12 @@
 """The -V-bar capture end to end on our simulation (issue 5), with each contact model.
 
-60 s runs of the bundled scenario. Stated bounds (ours, not the seed's: see docs/results.md):
-at the end |e_alpha| < 0.05 deg and |e_psi| < 2 deg for both controllers; |e_l| < 0.05 m for
-ARTC and < 0.1 m for TC, which has no adaptation and keeps a steady length error under the
-nominal-model mismatch and the tension floor (the seed reports 0.035 m for TC); the tension
-never negative; the handle caged by the closed fingers with small relative motion."""
+60 s runs of the bundled scenario. The bounds are the scale of the cage, not the seed's
+numbers (those are compared in docs/results.md): at the end the handle can sit anywhere in
+the closed fingers, up to two handle radii (0.1 m) from the capture-area centre, so
+|e_l| < 0.1 m and |e_alpha| < 0.03 deg (0.1 m at 198 m); the handle is a cylinder, so the
+yaw is not held by the cage and |e_psi| < 5 deg is the tracking bound. The tension is never
+negative and the handle ends caged (capture_outcome) with both controllers and both contact
+models."""
 from __future__ import annotations
 
 import math
@@ -34,10 +36,9 @@ def test_tracks_the_reference(capture):
     path, m = capture
     log = read_log(path)
     _, e = log.series("/controller/state", "e")
-    ctrl = log.metadata["tsrsim"]["controller"]
-    assert abs(e[-1, 0]) < (0.05 if ctrl == "artc" else 0.1)
-    assert abs(math.degrees(e[-1, 1])) < 0.05
-    assert abs(math.degrees(e[-1, 2])) < 2.0
+    assert abs(e[-1, 0]) < 0.1
+    assert abs(math.degrees(e[-1, 1])) < 0.03
+    assert abs(math.degrees(e[-1, 2])) < 5.0
 
 
 def test_tension_never_negative(capture):
