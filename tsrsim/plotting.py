@@ -299,8 +299,11 @@ _BAND_ZOOM = 5.0  # a band wider than this times the peak |s| is left outside th
 _Q_TEX = (r"\theta_b", "a_1", "a_2", "a_3", "b_1", "b_2", "b_3")
 
 
-def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e") -> list[Run]:
-    """The runs whose log has ``/controller/state`` with field ``need``; notes the others."""
+def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e", needs_what: str | None = None) -> list[Run]:
+    """The runs whose log has ``/controller/state`` with field ``need``; notes the others.
+
+    ``needs_what`` names what is missing in the skip message when no run has ``need``
+    (default: the dual-arm wording)."""
     keep = []
     for run in runs:
         if run.has(_CTRL) and need in run.log.messages[_CTRL][0][1]:
@@ -310,8 +313,8 @@ def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e") -> list[
             what = f"no field '{need}' on {_CTRL}" if run.has(_CTRL) else f"no {_CTRL}"
             notes.append(f"{run.label}: {what} (controller {ctrl}); not drawn")
     if not keep:
-        what = "adaptive gains k (controller tde_asmc)" if need == "k" else f"{_CTRL} (controller none)"
-        raise SkipFigure(f"no log has {what}")
+        what = needs_what or ("adaptive gains k (controller tde_asmc)" if need == "k" else None)
+        raise SkipFigure(f"no log has {what or f'{_CTRL} (controller none)'}")
     return keep
 
 

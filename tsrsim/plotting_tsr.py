@@ -36,6 +36,7 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
+from tsrsim import plotting
 from tsrsim.plotting import Run, SkipFigure, _figure, _finish, _key, _panel, _positive, register_figure
 
 if TYPE_CHECKING:
@@ -60,18 +61,8 @@ _DESIRED = "-."  # line style of desired values (dashed lines are bands)
 # --------------------------------------------------------------------------- data helpers
 def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e") -> list[Run]:
     """The runs whose ``/controller/state`` has field ``need``; notes the others."""
-    keep = []
-    for run in runs:
-        if run.has(_CTRL) and need in run.log.messages[_CTRL][0][1]:
-            keep.append(run)
-        else:
-            ctrl = run.meta.get("controller", "?")
-            what = f"no field '{need}' on {_CTRL}" if run.has(_CTRL) else f"no {_CTRL}"
-            notes.append(f"{run.label}: {what} (controller {ctrl}); not drawn")
-    if not keep:
-        what = "rho_hat (controller artc)" if need == "rho_hat" else f"{_CTRL} (controller none)"
-        raise SkipFigure(f"no log has {what}")
-    return keep
+    return plotting._controlled(runs, notes, need,
+                                needs_what="rho_hat (controller artc)" if need == "rho_hat" else None)
 
 
 def _ctrl(run: Run, key: str) -> tuple[np.ndarray, np.ndarray]:

@@ -65,7 +65,19 @@ def _fmt(v, spec=".3g") -> str:
     return str(v)
 
 
-def run_matrix(variants, runs_dir: Path, duration: float | None, echo=print) -> list[dict]:
+def _detumble_line(v, res, m) -> str:
+    return (f"  {v.scenario:<18} {v.label:<26} {res.status:<10} t_end {res.t_end:6.2f} s  "
+            f"target rate {m['target_rate_final']:+.3e} rad/s  reduction {m['momentum_reduction']:.4f}")
+
+
+def _capture_line(v, res, m) -> str:
+    return (f"  {v.label:<22} {res.status:<10} psi settle {_fmt(m.get('psi_settle_time_s'))} s, "
+            f"l settle {_fmt(m.get('length_settle_time_s'))} s, captured {m.get('captured')}, "
+            f"{res.wall_time_s:.1f} s wall")
+
+
+def run_matrix(variants, runs_dir: Path, duration: float | None, echo=print, line=_detumble_line) -> list[dict]:
+    """Run every variant (logged into ``runs_dir``) and summarise it from its log."""
     rows = []
     for v in variants:
         overrides = list(v.overrides) + ([f"duration_s={duration}"] if duration else [])
@@ -75,8 +87,7 @@ def run_matrix(variants, runs_dir: Path, duration: float | None, echo=print) -> 
         m = summarize(path)
         m.update(variant=v, status=res.status, t_end=res.t_end,
                  error=str(res.error) if res.error else "", wall_s=res.wall_time_s)
-        echo(f"  {v.scenario:<18} {v.label:<26} {res.status:<10} t_end {res.t_end:6.2f} s  "
-             f"target rate {m['target_rate_final']:+.3e} rad/s  reduction {m['momentum_reduction']:.4f}")
+        echo(line(v, res, m))
         rows.append(m)
     return rows
 
@@ -295,18 +306,7 @@ def _capture_sentences(rows) -> list[str]:
 
 
 def capture_results(out: Path, runs_dir: Path, duration: float | None, echo=print) -> list[dict]:
-    rows = []
-    for v in capture_variants():
-        overrides = list(v.overrides) + ([f"duration_s={duration}"] if duration else [])
-        sc = load_scenario(v.scenario, overrides)
-        path = runs_dir / f"{v.stem}.mcap"
-        res = Simulation(sc).run(path)
-        m = summarize(path)
-        m.update(variant=v, status=res.status, t_end=res.t_end)
-        echo(f"  {v.label:<22} {res.status:<10} psi settle {_fmt(m.get('psi_settle_time_s'))} s, "
-             f"l settle {_fmt(m.get('length_settle_time_s'))} s, captured {m.get('captured')}, "
-             f"{res.wall_time_s:.1f} s wall")
-        rows.append(m)
+    rows = run_matrix(capture_variants(), runs_dir, duration, echo, line=_capture_line)
     sc = load_scenario("vbar_capture")
     vers = versions()
     cmd = "tsrsim results capture" + (f" --duration {duration:g}" if duration else "")
