@@ -26,7 +26,7 @@ With a perfect model the closed loop is ``M r' + (N + K) r = 0`` (seed form): r 
 about ``K_j / M_jj``, i.e. ``0.3 / 25`` (l), ``4.5 / (25 l)`` (alpha: 1e-3 1/s at 200 m) and
 ``0.3 / 2.6`` (psi) per second with the seed's gains. The alpha loop is therefore mainly a
 damper on alpha' (``M0 Lambda e'``), with a very weak stiffness ``K_2 Lambda_2 = 2.25 N/rad``
-on ``Q_alpha / l``; see docs/fragments/capture_control.md.
+on ``Q_alpha / l``; see docs/decisions.md, "TSR capture control".
 
 ``step`` must be called once per control period (the impedance filters are discretised for
 it): consecutive times differ by ``control_dt`` (checked, relative tolerance 1e-6).

@@ -264,7 +264,7 @@ def test_tc_converges_on_the_actual_gripper():
     """SPEC 1.2 initial state (psi' = 5 deg/s), static capture pose, no contact, plant with the
     ACTUAL parameters (m 20 kg, I_z 0.30, d_b (0, 0.25)) and the controller's nominal ones.
 
-    Observed (docs/fragments/capture_control.md): psi settles in ~15 s to a -0.08 deg offset
+    Observed (docs/decisions.md, "TSR capture control"): psi settles in ~15 s to a -0.08 deg offset
     (the mismatch acting through the alpha-psi coupling of M0); the seed's K_2 = 4.5 N s/rad
     on Q_alpha / l gives alpha a stiffness of 2.25 N/rad against a 5000 kg m inertia, so alpha
     stays within 0.035 deg of the reference without converging in 60 s; l drifts by mm.
