@@ -59,8 +59,9 @@ class TSRMeasurement:
     """What a capture controller of the tethered space robot sees each control period.
 
     Frames: O xyz is the platform orbital frame (x radial, y along-track, z orbit normal).
-    Angles: ``psi`` = 0 when the gripper's body axes are aligned with O's (the seed's
-    90 deg, see docs/decisions.md); ``R(psi)`` maps body to orbital axes.
+    Angles: ``psi`` = 0 when the gripper's body axes are aligned with O's (the capture
+    attitude for a target at yaw 0; the run starts at psi = 90 deg, SPEC 1.2);
+    ``R(psi)`` maps body to orbital axes.
 
     Attributes:
       t: simulation time, s.

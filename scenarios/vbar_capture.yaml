@@ -46,7 +46,7 @@ tsr:
     alpha_deg: 90.0
     l_dot_m_s: 0.0
     alpha_dot_deg_s: 0.0
-    psi_deg: 0.0         # body axes along the orbital axes: the seed's "psi = 90 deg"
+    psi_deg: 90.0        # SPEC 1.2: a quarter turn from the capture attitude (docs/decisions.md)
     psi_dot_deg_s: 5.0
   fingers:
     gamma1_start_deg: 120.0

@@ -121,7 +121,7 @@ class TSRInitial:
     alpha_deg: float = spec(90.0, doc="tether angle from +x, deg")
     l_dot_m_s: float = spec(0.0, doc="reel rate, m/s")
     alpha_dot_deg_s: float = spec(0.0, doc="tether angular rate, deg/s")
-    psi_deg: float = spec(0.0, doc="gripper yaw; 0 = body axes along the orbital axes (the seed's 90 deg)")
+    psi_deg: float = spec(90.0, doc="gripper yaw, deg; 0 = body axes along the orbital axes (SPEC 1.2: 90)")
     psi_dot_deg_s: float = spec(5.0, doc="gripper yaw rate, deg/s")
 
 
