@@ -98,6 +98,15 @@ def test_tether_mass_and_geometry(n):
     for i in range(n):
         assert m.geom(f"tether_{i}_geom").size[1] * 2 == pytest.approx(tp.length_m / n)
         assert m.geom(f"tether_{i}_geom").contype == 0 and m.geom(f"tether_{i}_geom").conaffinity == 0
+    # bending damping only between segments: alpha (root hinge), the slides and the gripper's
+    # yaw relative to the tether stay undamped
+    damping = {m.joint(j).name: m.dof_damping[m.jnt_dofadr[j]] for j in range(m.njnt) if m.jnt_type[j] != 0}
+    for name, c in damping.items():
+        expect = tp.bending_damping_N_m_s if name.startswith("tether_hinge_") and name != "tether_hinge_0" else None
+        if expect is not None:
+            assert c == expect, name
+        elif name.startswith(("tether_", "gripper_")):
+            assert c == 0.0, name
     if n == 1:  # the seed's rigid rod: one segment from O to A, a hinge and the reel slide, no coupling
         assert [m.joint(j).name for j in range(m.njnt)][:3] == ["tether_hinge_0", "tether_slide_0", "gripper_hinge"]
         assert m.neq == 0
@@ -157,7 +166,7 @@ def test_geometry_constants_match_gripper_xml():
 
 
 def test_gamma_convention():
-    """gamma1 = angle of a0a1 from +x_b (ccw); second link at gamma1 + gamma2 - pi; thumb mirrored."""
+    """First joint: link angle from +x_b (ccw); second: clockwise flexion, link at gamma1 - gamma2."""
     m, d = _build(None)
     g1, g2, g5, g6 = map(math.radians, (70.0, 130.0, 100.0, 150.0))
     for j, v in zip(T.FINGER_JOINTS, (g1, g2, g1, g2, g5, g6)):
@@ -170,8 +179,8 @@ def test_gamma_convention():
     def u(a):
         return np.array([math.cos(a), math.sin(a)])
 
-    a2 = np.array(T.A0_B) + L1 * u(g1) + L2 * u(g1 + g2 - math.pi)
-    c2 = np.array(T.C0_B) + L1 * u(math.pi - g5) + L2 * u(2 * math.pi - g5 - g6)
+    a2 = np.array(T.A0_B) + L1 * u(g1) + L2 * u(g1 - g2)
+    c2 = np.array(T.C0_B) + L1 * u(g5) + L2 * u(g5 - g6)
     for site, expect in (("a2", a2), ("b2", a2), ("c2", c2)):
         np.testing.assert_allclose((R.T @ (d.site_xpos[m.site(site).id] - p0))[:2], expect, atol=1e-12)
 
@@ -192,8 +201,9 @@ def test_tether_coordinates_of_the_initial_state(joint):
     g = m.body("gripper").id
     np.testing.assert_allclose(d.xmat[g].reshape(3, 3)[:, 1], [-1, 0, 0], atol=1e-12)
     np.testing.assert_allclose(d.xpos[g], [-0.25, 198.25, 0], atol=1e-9)
-    # the target as placed by SPEC 1.2: the handle at (0.08, 199)
+    # the target as placed by SPEC 1.2: the handle at (0.08, 199), clear of the gripper
     np.testing.assert_allclose(d.site_xpos[m.site("handle_center").id], [0.08, 199.0, 0], atol=1e-12)
+    assert d.ncon == 0
 
 
 @pytest.mark.parametrize("joint", ["hinge", "ball"])
@@ -412,24 +422,55 @@ def test_closed_fingers_cage_the_handle_geometrically():
     assert not _free_region(m, d)[0]  # open: the handle can leave
 
 
-def test_open_fingers_let_the_handle_in():
-    """At gamma1 = 120 deg the handle slides in along -y_b from 1 m ahead to the capture centre
-    without touching anything."""
-    m, d = _welded_gripper(T.GAMMA_OPEN)
-    g = m.body("gripper").id
-    y_b = d.xmat[g].reshape(3, 3)[:, 1]
-    a = _qadr(m, "target_free")
-    p0 = d.qpos[a:a + 3].copy()
-    for s in np.linspace(1.0, 0.0, 201):
-        d.qpos[a:a + 3] = p0 + s * y_b
-        mujoco.mj_forward(m, d)
-        assert d.ncon == 0, f"contact at {s:.3f} m before the capture centre"
-
-
-def _pull(theta, gamma1, force=20.0, duration=3.0):
-    """Pull the handle (at its centre) along body direction theta; largest in-plane distance
-    of the handle axis from the capture centre, m."""
+def _handle_sweep_contacts(gamma1, rho=0.70, e_deg=np.arange(100.0, -0.1, -0.5)):
+    """Contacts while the handle axis moves along the arc that it follows in the gripper frame
+    when the gripper turns about A toward the capture attitude (psi - psi_r = e from 100 deg to
+    0, |A handle| = rho = |d_b + h|): body position A + rho (sin e, cos e)."""
     m, d = _welded_gripper(gamma1)
+    g = m.body("gripper").id
+    R, p0 = d.xmat[g].reshape(3, 3), d.xpos[g]
+    a = _qadr(m, "target_free")
+    handle_in_target = d.site_xpos[m.site("handle_center").id] - d.qpos[a:a + 3]
+    A_b = np.array([0.0, -0.25, 0.0])
+    hits = []
+    for e in np.radians(e_deg):
+        handle = p0 + R @ (A_b + rho * np.array([math.sin(e), math.cos(e), 0.0]))
+        d.qpos[a:a + 3] = handle - handle_in_target
+        mujoco.mj_forward(m, d)
+        if d.ncon:
+            hits.append(round(math.degrees(e), 1))
+    return hits
+
+
+def test_open_fingers_let_the_handle_in_from_the_side():
+    """The SPEC 1.2 start (psi = 90 deg from the capture attitude) brings the handle in from
+    the +x_b side while the gripper turns: the path is free with the fingers open and until
+    gamma1 = 76 deg (t = 22 s of the closing schedule); at 70 deg the gate is shut."""
+    assert _handle_sweep_contacts(T.GAMMA_OPEN) == []
+    assert _handle_sweep_contacts(math.radians(76.0)) == []
+    assert _handle_sweep_contacts(math.radians(70.0)) != []
+
+
+def _closed_on_the_handle():
+    """The welded gripper with the handle at the capture centre, closed by the servos on the
+    seed's schedule (120 -> 52 deg at 2 deg/s); asserts that closing never touches the handle."""
+    m, d = _welded_gripper(T.GAMMA_OPEN)
+    servos = [m.actuator(a).id for a in T.SERVO_NAMES]
+    t_close = (T.GAMMA_OPEN - T.GAMMA_CLOSED) / -T.GAMMA_RATE
+    for _ in range(int((t_close + 1.0) / m.opt.timestep)):
+        d.ctrl[servos] = T.finger_targets(d.time)
+        mujoco.mj_step(m, d)
+        assert d.ncon == 0, f"the closing fingers touch the centred handle at t = {d.time:.2f} s"
+    assert d.qpos[_qadr(m, "a0")] == pytest.approx(T.GAMMA_CLOSED, abs=math.radians(0.05))
+    return m, d
+
+
+def _pull(m, d, theta, force=20.0, duration=3.0):
+    """From the state of (m, d), pull the handle (at its centre) along body direction theta;
+    largest in-plane distance of the handle axis from the capture centre, m."""
+    spec = mujoco.mjtState.mjSTATE_INTEGRATION
+    state = np.empty(mujoco.mj_stateSize(m, spec))
+    mujoco.mj_getState(m, d, state, spec)
     tb, hs, cs = m.body("target").id, m.site("handle_center").id, m.site("capture_center").id
     R = d.xmat[m.body("gripper").id].reshape(3, 3)
     f = R @ np.array([math.cos(theta), math.sin(theta), 0.0]) * force
@@ -441,16 +482,22 @@ def _pull(theta, gamma1, force=20.0, duration=3.0):
         rel = R.T @ (d.site_xpos[hs] - d.site_xpos[cs])
         worst = max(worst, math.hypot(rel[0], rel[1]))
     assert all(w.number == 0 for w in d.warning)
+    d.xfrc_applied[:] = 0.0
+    mujoco.mj_setState(m, d, state, spec)
+    mujoco.mj_forward(m, d)
     return worst
 
 
 def test_closed_fingers_hold_the_handle_against_a_pull():
-    """MuJoCo contact on: a 20 N pull in 8 in-plane directions cannot take the handle out of
-    the closed gripper (displacement < r_t); the open gripper lets it go."""
-    closed = [_pull(2 * math.pi * k / 8, T.GAMMA_CLOSED) for k in range(8)]
+    """MuJoCo contact on: with the handle at the capture centre the fingers close on schedule
+    without touching it; then a 20 N pull in 8 in-plane directions cannot take it out
+    (displacement < r_t). The open gripper lets it go through its open +x_b side."""
+    m, d = _closed_on_the_handle()
+    closed = [_pull(m, d, 2 * math.pi * k / 8) for k in range(8)]
     print("pull on the caged handle, displacement per direction (mm):", [round(x * 1e3, 1) for x in closed])
     assert max(closed) < R_T
-    assert _pull(math.radians(135.0), T.GAMMA_OPEN) > 0.1
+    m, d = _welded_gripper(T.GAMMA_OPEN)
+    assert _pull(m, d, 0.0) > 0.1
 
 
 def test_contact_switch():
@@ -482,6 +529,16 @@ def test_scene_xml_is_generated_from_the_builder():
     T.initial_state(b, e)
     np.testing.assert_array_equal(d.qpos, e.qpos)
     np.testing.assert_array_equal(d.qvel, e.qvel)
+
+
+def test_saved_xml_reloads():
+    """spec.to_xml() as saved by default (compiled values, 6 digits) loads back: the logs keep it."""
+    spec = T.build_tsr_spec(T.TetherParams(n_segments=3))
+    m = spec.compile()
+    m2 = mujoco.MjModel.from_xml_string(spec.to_xml())
+    assert (m2.nq, m2.nv, m2.nu, m2.neq) == (m.nq, m.nv, m.nu, m.neq)
+    np.testing.assert_array_equal(m2.actuator("reel").ctrlrange, [0.0, T.UNLIMITED_TENSION_N])
+    np.testing.assert_allclose(m2.body_mass, m.body_mass, rtol=1e-5)
 
 
 def test_parameter_errors_name_the_field():

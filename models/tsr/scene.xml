@@ -52,137 +52,138 @@
         <geom name="tether_0_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
         <body name="tether_1" pos="9.9125 0 0">
           <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-          <joint name="tether_hinge_1"/>
+          <joint name="tether_hinge_1" damping="1"/>
           <joint name="tether_slide_1" type="slide" axis="1 0 0"/>
           <geom name="tether_1_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
           <body name="tether_2" pos="9.9125 0 0">
             <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-            <joint name="tether_hinge_2"/>
+            <joint name="tether_hinge_2" damping="1"/>
             <joint name="tether_slide_2" type="slide" axis="1 0 0"/>
             <geom name="tether_2_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
             <body name="tether_3" pos="9.9125 0 0">
               <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-              <joint name="tether_hinge_3"/>
+              <joint name="tether_hinge_3" damping="1"/>
               <joint name="tether_slide_3" type="slide" axis="1 0 0"/>
               <geom name="tether_3_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
               <body name="tether_4" pos="9.9125 0 0">
                 <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                <joint name="tether_hinge_4"/>
+                <joint name="tether_hinge_4" damping="1"/>
                 <joint name="tether_slide_4" type="slide" axis="1 0 0"/>
                 <geom name="tether_4_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                 <body name="tether_5" pos="9.9125 0 0">
                   <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                  <joint name="tether_hinge_5"/>
+                  <joint name="tether_hinge_5" damping="1"/>
                   <joint name="tether_slide_5" type="slide" axis="1 0 0"/>
                   <geom name="tether_5_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                   <body name="tether_6" pos="9.9125 0 0">
                     <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                    <joint name="tether_hinge_6"/>
+                    <joint name="tether_hinge_6" damping="1"/>
                     <joint name="tether_slide_6" type="slide" axis="1 0 0"/>
                     <geom name="tether_6_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                     <body name="tether_7" pos="9.9125 0 0">
                       <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                      <joint name="tether_hinge_7"/>
+                      <joint name="tether_hinge_7" damping="1"/>
                       <joint name="tether_slide_7" type="slide" axis="1 0 0"/>
                       <geom name="tether_7_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                       <body name="tether_8" pos="9.9125 0 0">
                         <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                        <joint name="tether_hinge_8"/>
+                        <joint name="tether_hinge_8" damping="1"/>
                         <joint name="tether_slide_8" type="slide" axis="1 0 0"/>
                         <geom name="tether_8_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                         <body name="tether_9" pos="9.9125 0 0">
                           <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                          <joint name="tether_hinge_9"/>
+                          <joint name="tether_hinge_9" damping="1"/>
                           <joint name="tether_slide_9" type="slide" axis="1 0 0"/>
                           <geom name="tether_9_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                           <body name="tether_10" pos="9.9125 0 0">
                             <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                            <joint name="tether_hinge_10"/>
+                            <joint name="tether_hinge_10" damping="1"/>
                             <joint name="tether_slide_10" type="slide" axis="1 0 0"/>
                             <geom name="tether_10_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                             <body name="tether_11" pos="9.9125 0 0">
                               <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                              <joint name="tether_hinge_11"/>
+                              <joint name="tether_hinge_11" damping="1"/>
                               <joint name="tether_slide_11" type="slide" axis="1 0 0"/>
                               <geom name="tether_11_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                               <body name="tether_12" pos="9.9125 0 0">
                                 <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                <joint name="tether_hinge_12"/>
+                                <joint name="tether_hinge_12" damping="1"/>
                                 <joint name="tether_slide_12" type="slide" axis="1 0 0"/>
                                 <geom name="tether_12_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                 <body name="tether_13" pos="9.9125 0 0">
                                   <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                  <joint name="tether_hinge_13"/>
+                                  <joint name="tether_hinge_13" damping="1"/>
                                   <joint name="tether_slide_13" type="slide" axis="1 0 0"/>
                                   <geom name="tether_13_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                   <body name="tether_14" pos="9.9125 0 0">
                                     <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                    <joint name="tether_hinge_14"/>
+                                    <joint name="tether_hinge_14" damping="1"/>
                                     <joint name="tether_slide_14" type="slide" axis="1 0 0"/>
                                     <geom name="tether_14_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                     <body name="tether_15" pos="9.9125 0 0">
                                       <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                      <joint name="tether_hinge_15"/>
+                                      <joint name="tether_hinge_15" damping="1"/>
                                       <joint name="tether_slide_15" type="slide" axis="1 0 0"/>
                                       <geom name="tether_15_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                       <body name="tether_16" pos="9.9125 0 0">
                                         <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                        <joint name="tether_hinge_16"/>
+                                        <joint name="tether_hinge_16" damping="1"/>
                                         <joint name="tether_slide_16" type="slide" axis="1 0 0"/>
                                         <geom name="tether_16_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                         <body name="tether_17" pos="9.9125 0 0">
                                           <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                          <joint name="tether_hinge_17"/>
+                                          <joint name="tether_hinge_17" damping="1"/>
                                           <joint name="tether_slide_17" type="slide" axis="1 0 0"/>
                                           <geom name="tether_17_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                           <body name="tether_18" pos="9.9125 0 0">
                                             <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                            <joint name="tether_hinge_18"/>
+                                            <joint name="tether_hinge_18" damping="1"/>
                                             <joint name="tether_slide_18" type="slide" axis="1 0 0"/>
                                             <geom name="tether_18_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                             <body name="tether_19" pos="9.9125 0 0">
                                               <inertial pos="4.95625 0 0" mass="0.099125" diaginertia="4.4606250000000003e-07 0.8116494043463542 0.8116494043463542"/>
-                                              <joint name="tether_hinge_19"/>
+                                              <joint name="tether_hinge_19" damping="1"/>
                                               <joint name="tether_slide_19" type="slide" axis="1 0 0"/>
                                               <geom name="tether_19_geom" size="0.003 4.95625" pos="4.95625 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule" contype="0" conaffinity="0" group="1" rgba="0.9 0.9 0.9 1"/>
                                               <frame name="tether_end" pos="9.9125 0 0" quat="0.7071067811865476 0 0 -0.7071067811865475">
                                                 <body name="gripper" childclass="gripper/gripper" pos="0 0.25 0">
-                                                  <inertial pos="0.00039869608826852203 -0.0017942448012001025 -0" quat="0.6243922219105253 0 0 0.7811109736891673" mass="19.94" diaginertia="0.2980599458873435 0.2764299879341696 0.27501393382151296"/>
+                                                  <inertial pos="0.0003996482858795074 -0.0017242226917000497 -0" quat="0.623249396053133 0 0 0.78202313924807" mass="19.94" diaginertia="0.29932461877247074 0.2786201456049 0.2784687643773706"/>
                                                   <joint name="gripper_hinge" class="main" ref="-1.5707963267948966" pos="-0 -0.25 0"/>
                                                   <geom name="gripper_body" class="gripper/gripper_visual" size="0.15 0.305 0.1" pos="0 0.055 0" type="box"/>
-                                                  <geom name="front_plane" class="gripper/contact" size="0.2 0.01 0.12" pos="0 0.37 0" type="box"/>
+                                                  <geom name="front_plane" class="gripper/contact" size="0.15 0.01 0.12" pos="-0.05 0.37 0" type="box"/>
+                                                  <geom name="ab_knuckle" class="gripper/gripper_visual" size="0.025 0.02 0.1" pos="-0.12 0.4 0" type="box"/>
                                                   <site name="attach" pos="-0 -0.25 0"/>
                                                   <site name="thrust_site"/>
                                                   <site name="capture_center" pos="0 0.45 0"/>
-                                                  <body name="a0a1" pos="-0.18 0.38 0.08" quat="0.4999999999970535 0 0 0.8660254037861398">
+                                                  <body name="a0a1" pos="-0.12 0.42 0.08" quat="0.4999999999970535 0 0 0.8660254037861398">
                                                     <inertial pos="0.125 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 5.308333333333334e-05 5.308333333333334e-05"/>
-                                                    <joint name="a0" ref="2.0943951024" damping="10.12113300640449"/>
+                                                    <joint name="a0" ref="2.0943951024" damping="10.07161026516254"/>
                                                     <geom name="a0a1_geom" class="gripper/contact" size="0.02 0.125" pos="0.125 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
-                                                    <body name="a1a2" pos="0.25 0 0" quat="0.866025403783588 0 0 -0.5000000000014733">
+                                                    <body name="a1a2" pos="0.25 0 0" quat="0.4999999999970535 0 0 -0.8660254037861398">
                                                       <inertial pos="0.1 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 3.433333333333334e-05 3.433333333333334e-05"/>
-                                                      <joint name="a1" ref="2.0943951024" damping="10.013424322711321"/>
+                                                      <joint name="a1" ref="2.0943951024" damping="10.013424322711321" axis="0 0 -1"/>
                                                       <geom name="a1a2_geom" class="gripper/contact" size="0.02 0.1" pos="0.1 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
                                                       <site name="a2" pos="0.2 0 0"/>
                                                     </body>
                                                   </body>
-                                                  <body name="b0b1" pos="-0.18 0.38 -0.08" quat="0.4999999999970535 0 0 0.8660254037861398">
+                                                  <body name="b0b1" pos="-0.12 0.42 -0.08" quat="0.4999999999970535 0 0 0.8660254037861398">
                                                     <inertial pos="0.125 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 5.308333333333334e-05 5.308333333333334e-05"/>
-                                                    <joint name="b0" ref="2.0943951024" damping="10.12113300640449"/>
+                                                    <joint name="b0" ref="2.0943951024" damping="10.07161026516254"/>
                                                     <geom name="b0b1_geom" class="gripper/contact" size="0.02 0.125" pos="0.125 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
-                                                    <body name="b1b2" pos="0.25 0 0" quat="0.866025403783588 0 0 -0.5000000000014733">
+                                                    <body name="b1b2" pos="0.25 0 0" quat="0.4999999999970535 0 0 -0.8660254037861398">
                                                       <inertial pos="0.1 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 3.433333333333334e-05 3.433333333333334e-05"/>
-                                                      <joint name="b1" ref="2.0943951024" damping="10.013424322711321"/>
+                                                      <joint name="b1" ref="2.0943951024" damping="10.013424322711321" axis="0 0 -1"/>
                                                       <geom name="b1b2_geom" class="gripper/contact" size="0.02 0.1" pos="0.1 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
                                                       <site name="b2" pos="0.2 0 0"/>
                                                     </body>
                                                   </body>
-                                                  <body name="c0c1" pos="0.1 0.38 0" quat="0.7071067811847432 0 0 0.7071067811883519">
+                                                  <body name="c0c1" pos="-0.2 0.38 0" quat="0.8433914458118955 0 0 0.5372996083483781">
                                                     <inertial pos="0.125 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 5.308333333333334e-05 5.308333333333334e-05"/>
-                                                    <joint name="c0" ref="1.5707963268" damping="10.14580373027851" axis="0 0 -1"/>
+                                                    <joint name="c0" ref="1.1344640138" damping="10.12113300640449"/>
                                                     <geom name="c0c1_geom" class="gripper/contact" size="0.02 0.125" pos="0.125 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
-                                                    <body name="c1c2" pos="0.25 0 0">
+                                                    <body name="c1c2" pos="0.25 0 0" quat="0.866025403783588 0 0 -0.5000000000014733">
                                                       <inertial pos="0.1 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 3.433333333333334e-05 3.433333333333334e-05"/>
-                                                      <joint name="c1" ref="3.1415926536" damping="10.013424322711321" axis="0 0 -1"/>
+                                                      <joint name="c1" ref="1.0471975512" damping="10.013424322711321" axis="0 0 -1"/>
                                                       <geom name="c1c2_geom" class="gripper/contact" size="0.02 0.1" pos="0.1 0 0" quat="0.7071067811865476 0 -0.7071067811865475 0" type="capsule"/>
                                                       <site name="c2" pos="0.2 0 0"/>
                                                     </body>
@@ -274,19 +275,19 @@
   </equality>
 
   <actuator>
-    <general name="reel" tendon="tether_deployed" ctrlrange="0 inf" ctrllimited="true" gear="-1"/>
-    <general name="servo_a0" class="gripper/gripper" joint="a0" ctrlrange="0.7853981633974483 2.3561944902" ctrllimited="true"/>
-    <general name="servo_a1" class="gripper/gripper" joint="a1" ctrlrange="1.5707963268 3.1415926536" ctrllimited="true"/>
-    <general name="servo_b0" class="gripper/gripper" joint="b0" ctrlrange="0.7853981633974483 2.3561944902" ctrllimited="true"/>
-    <general name="servo_b1" class="gripper/gripper" joint="b1" ctrlrange="1.5707963268 3.1415926536" ctrllimited="true"/>
-    <general name="servo_c0" class="gripper/gripper" joint="c0" ctrlrange="0.7853981634 2.3561944902" ctrllimited="true"/>
-    <general name="servo_c1" class="gripper/gripper" joint="c1" ctrlrange="1.5707963268 3.1415926536" ctrllimited="true"/>
+    <general name="reel" tendon="tether_deployed" ctrlrange="0 1000000000" ctrllimited="true" gear="-1"/>
+    <general name="servo_a0" class="gripper/gripper" joint="a0" ctrlrange="0.9075712110370514 2.3561944902" ctrllimited="true"/>
+    <general name="servo_a1" class="gripper/gripper" joint="a1" ctrlrange="0 2.617993878" ctrllimited="true"/>
+    <general name="servo_b0" class="gripper/gripper" joint="b0" ctrlrange="0.9075712110370514 2.3561944902" ctrllimited="true"/>
+    <general name="servo_b1" class="gripper/gripper" joint="b1" ctrlrange="0 2.617993878" ctrllimited="true"/>
+    <general name="servo_c0" class="gripper/gripper" joint="c0" ctrlrange="0 2.3561944902" ctrllimited="true"/>
+    <general name="servo_c1" class="gripper/gripper" joint="c1" ctrlrange="0 2.617993878" ctrllimited="true"/>
     <general name="thrust_xb" site="thrust_site"/>
     <general name="thrust_yb" site="thrust_site" gear="0 1"/>
     <general name="torque_z" site="thrust_site" gear="0 0 0 0 0 1"/>
   </actuator>
 
   <keyframe>
-    <key name="initial" qpos="1.5707963267948966 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 2.0943951023931953 2.0943951023931953 2.0943951023931953 2.0943951023931953 1.5707963267948966 3.141592653589793 0 200 0 1 0 0 0" qvel="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0.08726646259971647 0 0 0 0 0 0 0 0.01 0 0 0 0.02007128639793479" ctrl="0 2.0943951023931953 2.0943951023931953 2.0943951023931953 2.0943951023931953 1.5707963267948966 3.141592653589793 0 0 0"/>
+    <key name="initial" qpos="1.5707963267948966 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 2.0943951023931953 2.0943951023931953 2.0943951023931953 2.0943951023931953 1.1344640137963142 1.0471975511965976 0 200 0 1 0 0 0" qvel="0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0 0.08726646259971647 0 0 0 0 0 0 0 0.01 0 0 0 0.02007128639793479" ctrl="0 2.0943951023931953 2.0943951023931953 2.0943951023931953 2.0943951023931953 1.1344640137963142 1.0471975511965976 0 0 0"/>
   </keyframe>
 </mujoco>

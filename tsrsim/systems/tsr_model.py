@@ -1,9 +1,10 @@
 """The tethered-space-robot (TSR) MuJoCo model, built from parameters (SPEC 1.1-1.3).
 
-Files: ``models/tsr/gripper.xml`` (gripper with three fingers, servos, thrusters) and
-``models/tsr/target.xml`` (target with its handle) are attached here, without name prefix, to
-a tether chain built in code. ``models/tsr/scene.xml`` is the default assembly written by this
-module (``python -m tsrsim.systems.tsr_model --write-scene``; a test fails when it is stale).
+Files: ``models/tsr/gripper.xml`` (gripper, three fingers, servos, thrusters) and
+``models/tsr/target.xml`` (target and its handle) are attached here, keeping their element
+names, to a tether chain built in code. ``models/tsr/scene.xml`` is the default assembly,
+written by this module (``python -m tsrsim.systems.tsr_model --write-scene``; a test fails when
+it is stale). Geometry, conventions and numbers: ``models/tsr/README.md``.
 
 World frame = the platform orbital frame O xyz (x radial, y along-track, z orbit normal), no
 gravity (orbital forces are tsrsim's, SPEC 0). Kinematic tree::
@@ -22,52 +23,50 @@ Telescoping tether (SPEC 1.1): each segment pivots at its base (hinge about z, o
 then slides along its own axis, so segment i is a rod of length ``L0 + s_i`` (``L0 = l0 / N``,
 ``s_i = qpos[tether_slide_i]``). Equalities ``reel_couple_i`` (i = 1..N-1) hold ``s_i = s_0``,
 so the deployed length ``N (L0 + s_0)`` changes along the whole chain. The fixed tendon
-``tether_deployed = sum_i s_i`` is the deployed length minus ``l0``; the reel actuator pulls on it.
+``tether_deployed = sum_i s_i`` is the deployed length minus ``l0``; the reel pulls on it.
 
-Coordinates (named joints; qpos equals the quantity, via joint ``ref``):
+Coordinates (named joints; qpos is the quantity itself, via joint ``ref``):
 
-=====================  ======  ========================================================  ====
-joint                  type    meaning                                                   unit
-=====================  ======  ========================================================  ====
-tether_hinge_0         hinge   absolute angle of segment 0 from +x (about +z)            rad
-tether_hinge_i, i>0    hinge   angle of segment i relative to segment i-1                rad
-tether_ball_i          ball    segment orientation relative to the straight chain at
-                               ``TetherParams.initial_alpha_rad``                        quat
-tether_slide_i         slide   extension of segment i beyond ``L0``                      m
-gripper_hinge          hinge   gripper yaw relative to the last segment, minus 0 at the
-                               build pose: psi = sum of all tether hinges + gripper_hinge rad
-gripper_ball           ball    gripper orientation relative to the last segment          quat
-gripper_free           free    only without a tether (``tether=None``)                   m, quat
-a0, b0 / a1, b1        hinge   gamma1 = gamma3 / gamma2 = gamma4 (see gripper.xml)       rad
-c0, c1                 hinge   gamma5, gamma6 (thumb, held by its servos)                rad
-target_free            free    target pose in O xyz                                      m, quat
-=====================  ======  ========================================================  ====
+=====================  ======  =======================================================  =======
+joint                  type    meaning                                                  unit
+=====================  ======  =======================================================  =======
+tether_hinge_0         hinge   angle of segment 0 from +x, about +z                     rad
+tether_hinge_i, i>0    hinge   angle of segment i relative to segment i-1               rad
+tether_ball_i          ball    segment orientation relative to the straight build pose  quat
+tether_slide_i         slide   extension of segment i beyond ``L0``                     m
+gripper_hinge          hinge   gripper yaw relative to the last segment, so that
+                               psi = sum of all tether hinges + gripper_hinge           rad
+gripper_ball           ball    gripper orientation relative to the last segment         quat
+gripper_free           free    only without a tether (``tether=None``)                  m, quat
+a0, b0 / a1, b1        hinge   gamma1 = gamma3 / gamma2 = gamma4 (gripper.xml)          rad
+c0, c1                 hinge   gamma5, gamma6 (the thumb, held by its servos)           rad
+target_free            free    target pose in O xyz                                     m, quat
+=====================  ======  =======================================================  =======
 
-Actuators:
+Actuators (index in the tethered model; without a tether there is no reel and the others
+move up by one; reach them by name):
 
-=====  =========  ==============  ===================================================  ======
-index  name       range           acts on                                              unit
-=====  =========  ==============  ===================================================  ======
-0-5    servo_a0,  gripper.xml     position servos: ctrl = commanded gamma               rad
-       servo_a1,  (a0/b0 lower
-       servo_b0,  limit = the
-       servo_b1,  closed limit)
-       servo_c0,
-       servo_c1
-6      thrust_xb  unlimited       force at the centroid along x_b                      N
-7      thrust_yb  unlimited       force at the centroid along y_b                      N
-8      torque_z   unlimited       torque about z_b                                     N m
-9      reel       [0, T_max]      tether tension T: pulls the deployed length in        N
-=====  =========  ==============  ===================================================  ======
+=====  ==================  =============  ===========================================  =====
+index  name                range          acts on                                      unit
+=====  ==================  =============  ===========================================  =====
+0      reel                [0, T_max]     tether tension T: pulls the deployed length  N
+1-6    servo_a0 a1 b0 b1   gripper.xml;   position servos, ctrl = commanded gamma      rad
+       servo_c0 c1         a0/b0 >= the
+                           closed limit
+7      thrust_xb           unlimited      force at the centroid along x_b              N
+8      thrust_yb           unlimited      force at the centroid along y_b              N
+9      torque_z            unlimited      torque about z_b                             N m
+=====  ==================  =============  ===========================================  =====
 
 The reel cannot push: its ctrlrange clamps a negative command to 0 (a chain buckles under
-compression, SPEC 1.1). Its generalised force on the deployed length is exactly ``-T``.
-Actuator indices follow the compiled model; reach them by name.
+compression, SPEC 1.1); its generalised force on the deployed length is exactly ``-T``.
+Thrust is in body axes: an allocator rotates orbital-frame forces by ``R(psi)^T``.
 
 Angles: ``psi`` is the gripper yaw from the orbital frame, ``R(psi)`` maps body to orbital axes
 (SPEC notation); ``psi = 0`` <=> ``x_b, y_b`` along ``x, y`` (the capture attitude when the
-target's yaw is 0). SPEC 1.2's initial ``psi = 90 deg`` is used as written: at t = 0 the
-gripper's forward axis points along -x, 90 deg from the capture attitude (README, "psi").
+target's yaw is 0; SPEC 1.4's check holds). SPEC 1.2's initial ``psi = 90 deg`` is used as
+written: at t = 0 the forward axis points along -x, 90 deg from the capture attitude, and the
+handle enters the capture area from the +x_b side while the gripper turns (README, "psi").
 """
 from __future__ import annotations
 
@@ -90,12 +89,12 @@ FRONT_PLANE_Y_B = 0.38  # palm face, m
 FINGER_Z0 = 0.08  # fingers a / b at z_b = +/- FINGER_Z0, thumb c at 0, m
 LINK_LENGTHS = (0.25, 0.20)  # first / second link, m (seed 9.3)
 LINK_RADIUS = 0.02  # r_g, m
-A0_B = (-0.18, 0.38)  # base of fingers a and b (joints a0, b0) in x_b y_b, m
-C0_B = (0.10, 0.38)  # base of the thumb (joint c0), m
+A0_B = (-0.12, 0.42)  # base of fingers a and b (joints a0, b0) in x_b y_b, m
+C0_B = (-0.20, 0.38)  # base of the thumb (joint c0), m
 GAMMA_OPEN = math.radians(120.0)  # gamma1 = gamma3 at the start of the capture (seed 9.3)
 GAMMA_2 = math.radians(120.0)  # gamma2 = gamma4, constant (seed 9.3)
-GAMMA_CLOSED = math.radians(45.0)  # closed limit of gamma1 = gamma3 (README: caging geometry)
-GAMMA_THUMB = (math.radians(90.0), math.radians(180.0))  # gamma5, gamma6, held
+GAMMA_CLOSED = math.radians(52.0)  # closed limit of gamma1 = gamma3 (README: caging geometry)
+GAMMA_THUMB = (math.radians(65.0), math.radians(60.0))  # gamma5, gamma6, held
 GAMMA_RATE = math.radians(-2.0)  # closing rate of gamma1 = gamma3, rad/s (seed 9.3)
 
 SERVO_NAMES = ("servo_a0", "servo_a1", "servo_b0", "servo_b1", "servo_c0", "servo_c1")
@@ -112,6 +111,9 @@ _INTEGRATORS = {
     "implicitfast": mujoco.mjtIntegrator.mjINT_IMPLICITFAST,
     "implicit": mujoco.mjtIntegrator.mjINT_IMPLICIT,
 }
+# "Unlimited" reel tension as a finite number: MJCF saving of compiled values writes an
+# infinite ctrlrange bound as 0 (and the file then fails to load).
+UNLIMITED_TENSION_N = 1e9
 # Collision bits: gripper contact places (1/2) collide with the handle (2/1) only.
 _CONTACT_BITS = {"contact": (1, 2), "handle": (2, 1)}
 
@@ -133,29 +135,35 @@ class TetherParams:
     initial_alpha_rad: float = math.pi / 2  # in-plane angle of the straight build pose (seed 9.3)
     initial_ldot_m_s: float = 0.0  # seed 9.3
     initial_alphadot_rad_s: float = 0.0  # seed 9.3
-    tension_max_N: float = math.inf  # reel ctrlrange upper limit (default unlimited, SPEC 1.3)
+    tension_max_N: float = math.inf  # reel ctrlrange upper limit; inf (SPEC 1.3) -> UNLIMITED_TENSION_N
     reel_damping_N_s_m: float = 0.0  # viscous reel friction on the deployed length
+    # Bending damping of the tether at the joints between segments (not at the platform, so
+    # alpha stays free, nor at the gripper): damps the chain's whip modes. N m s/rad.
+    bending_damping_N_m_s: float = 1.0
     # Coupling equalities s_i = s_0: (timeconst s, dampratio). MuJoCo clamps the time constant
     # to >= 2 timesteps; 0 here means "2 timesteps" (the stiffest stable value).
     couple_solref: tuple[float, float] = (0.0, 1.0)
     # Impedance of the coupling: d = 0.9999 lets 1e-4 of an acceleration mismatch through,
     # so the slides agree to ~1e-7 m (MuJoCo's default 0.9 - 0.95 gave ~1e-4 m, README).
     couple_solimp: tuple[float, float, float, float, float] = (0.9999, 0.9999, 0.001, 0.5, 2.0)
-    torsion_inertia_ratio: float = 1e-3  # ball joints: axial inertia floor / transverse inertia
+    torsion_inertia_ratio: float = 0.1  # ball joints: axial inertia floor / transverse inertia
 
     def __post_init__(self) -> None:
-        _check(isinstance(self.n_segments, int) and self.n_segments >= 1, "TetherParams.n_segments", "an integer >= 1", self.n_segments)
+        _check(isinstance(self.n_segments, int) and self.n_segments >= 1,
+               "TetherParams.n_segments", "an integer >= 1", self.n_segments)
         _check(self.joint in ("hinge", "ball"), "TetherParams.joint", "'hinge' or 'ball'", self.joint)
         for name in ("rho_kg_m", "radius_m", "length_m"):
             v = getattr(self, name)
             _check(math.isfinite(v) and v > 0, f"TetherParams.{name}", "a finite number > 0", v)
         _check(self.tension_max_N > 0, "TetherParams.tension_max_N", "> 0 (inf = unlimited)", self.tension_max_N)
         _check(self.reel_damping_N_s_m >= 0, "TetherParams.reel_damping_N_s_m", ">= 0", self.reel_damping_N_s_m)
+        _check(self.bending_damping_N_m_s >= 0, "TetherParams.bending_damping_N_m_s", ">= 0", self.bending_damping_N_m_s)
         _check(len(self.couple_solref) == 2 and self.couple_solref[0] >= 0 and self.couple_solref[1] > 0,
                "TetherParams.couple_solref", "(timeconst >= 0, dampratio > 0)", self.couple_solref)
         _check(len(self.couple_solimp) == 5 and 0 < self.couple_solimp[0] < 1 and 0 < self.couple_solimp[1] < 1,
                "TetherParams.couple_solimp", "(dmin, dmax in (0, 1), width, midpoint, power)", self.couple_solimp)
-        _check(0 < self.torsion_inertia_ratio <= 1, "TetherParams.torsion_inertia_ratio", "in (0, 1]", self.torsion_inertia_ratio)
+        _check(0 < self.torsion_inertia_ratio <= 1,
+               "TetherParams.torsion_inertia_ratio", "in (0, 1]", self.torsion_inertia_ratio)
 
     @property
     def segment_length_m(self) -> float:
@@ -404,7 +412,7 @@ def build_tsr_spec(
     gbody = gspec.body("gripper")
     ax, ay = -gripper.d_b[0], -gripper.d_b[1]  # A in body axes
     if tether is None:
-        # Capture pose: R(psi_t) (d_b + h) from A to the capture centre, which sits on the handle.
+        # Capture pose: the capture centre (h from the centroid) on the handle axis, psi = psi_t.
         psi = target.yaw_rad
         hx, hy = tspec.site("handle_center").pos[:2]
         handle = np.array(target.position[:2]) + _rot(psi) @ np.array([hx, hy])
@@ -457,10 +465,12 @@ def _build_tether(spec: mujoco.MjSpec, platform, tether: TetherParams):
             quat=_quat_z(tether.initial_alpha_rad) if i == 0 else [1.0, 0.0, 0.0, 0.0],
         )
         if tether.joint == "hinge":
-            body.add_joint(name=f"tether_hinge_{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
-                           ref=tether.initial_alpha_rad if i == 0 else 0.0)
+            turn = body.add_joint(name=f"tether_hinge_{i}", type=mujoco.mjtJoint.mjJNT_HINGE, axis=[0, 0, 1],
+                                  ref=tether.initial_alpha_rad if i == 0 else 0.0)
         else:
-            body.add_joint(name=f"tether_ball_{i}", type=mujoco.mjtJoint.mjJNT_BALL)
+            turn = body.add_joint(name=f"tether_ball_{i}", type=mujoco.mjtJoint.mjJNT_BALL)
+        if i > 0:
+            turn.damping = [tether.bending_damping_N_m_s, 0.0, 0.0]
         slide = body.add_joint(name=f"tether_slide_{i}", type=mujoco.mjtJoint.mjJNT_SLIDE, axis=[1, 0, 0])
         slides.append(slide.name)
         body.mass = m
@@ -486,7 +496,7 @@ def _build_tether(spec: mujoco.MjSpec, platform, tether: TetherParams):
                              trntype=mujoco.mjtTrn.mjTRN_TENDON)
     reel.set_to_motor()
     reel.gear = [-1.0, 0, 0, 0, 0, 0]  # ctrl = tension T >= 0 shortens the tether
-    reel.ctrlrange = [0.0, tether.tension_max_N]
+    reel.ctrlrange = [0.0, min(tether.tension_max_N, UNLIMITED_TENSION_N)]
     reel.ctrllimited = mujoco.mjtLimited.mjLIMITED_TRUE
     return parent
 
@@ -573,7 +583,8 @@ def initial_state(
             qpos[q(f"tether_slide_{i}")] = s
             qvel[v(f"tether_slide_{i}")] = ldot / n
             if ball:
-                qpos[q(f"tether_ball_{i}"):q(f"tether_ball_{i}") + 4] = _quat_z(alpha - tp.initial_alpha_rad) if i == 0 else [1, 0, 0, 0]
+                a = q(f"tether_ball_{i}")
+                qpos[a:a + 4] = _quat_z(alpha - tp.initial_alpha_rad) if i == 0 else [1.0, 0.0, 0.0, 0.0]
                 qvel[v(f"tether_ball_{i}"):v(f"tether_ball_{i}") + 3] = [0, 0, alphadot if i == 0 else 0.0]
             else:
                 qpos[q(f"tether_hinge_{i}")] = alpha if i == 0 else 0.0
