@@ -286,11 +286,23 @@ def _capture_sentences(rows) -> list[str]:
                        f"TC {_fmt(t.get(key))} s; {verdict}.")
         la = sum((a.get("contact_count_after_20s") or {}).values())
         lt = sum((t.get("contact_count_after_20s") or {}).values())
-        out.append(f"* {contact} contact, collisions after 20 s: ARTC {la}, TC {lt} "
-                   f"({'fewer for ARTC, as the seed reports' if la < lt else 'not fewer for ARTC: differs from the seed'}).")
+        if sum((t.get("contact_count") or {}).values()) == 0:
+            verdict = "TC never reaches the handle at all, so the seed's comparison of late collisions does not apply"
+        elif la < lt:
+            verdict = "fewer for ARTC, as the seed reports"
+        else:
+            verdict = "not fewer for ARTC: differs from the seed"
+        out.append(f"* {contact} contact, collisions after 20 s: ARTC {la}, TC {lt} ({verdict}).")
         out.append(f"* {contact} contact, capture outcome: ARTC {'caged' if a.get('captured') else 'not caged'} "
                    f"({a.get('capture_detail', '')}); TC {'caged' if t.get('captured') else 'not caged'} "
                    f"({t.get('capture_detail', '')}).")
+    if not any(m.get("captured") for m in rows):
+        out.append("* No run ends with the handle caged: the seed's capture is NOT reproduced in our model. From "
+                   "SPEC 1.2's start (psi = 90 deg) the handle must enter the open side of the fingers while the "
+                   "gripper turns; the reference built on the nominal d_b0 = 0.30 m (plant 0.25 m) places the "
+                   "capture centre 5 cm short of the handle, the impedance compliance backs the gripper off at the "
+                   "first contact, and the fingers close on their schedule (34 s to the 52 deg limit; the entry is "
+                   "free only while gamma1 >= 74 deg, t <= 22 s) whether or not the handle is in. Open work.")
     out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
                "density and the control period are not given (SPEC 1.1-1.4, docs/decisions.md), so the "
                "numbers differ; the seed's alpha band (0.01 deg) is very tight for the seed's gain K_2 = 4.5 on "
