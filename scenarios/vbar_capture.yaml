@@ -53,7 +53,7 @@ tsr:
     gamma1_rate_deg_s: -2.0
     gamma1_closed_deg: null   # the model's caging angle
     gamma2_deg: 120.0
-    start_s: 0.0
+    start_s: 20.0        # not given by the seed; the handle enters the open side at ~36-39 s (docs/decisions.md)
   contact:
     model: analytic      # analytic | mujoco (--set tsr.contact.model=mujoco)
     k_N_m: 500.0

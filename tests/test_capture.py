@@ -5,9 +5,10 @@ the capture attitude). What holds and is checked: the run completes, the reel te
 negative, both contact models report the 7 places in one format,
 and the free response runs, logs and replays exactly.
 
-What does NOT hold yet in our model: the handle does not end caged (docs/results.md gives
-the measured outcome and why). That claim is kept as a strict expected failure: it fails
-loudly (XPASS -> failure) once the capture works, so the results and this note get updated.
+Caging: ARTC with the analytic contact ends with the handle caged. TC (which never reaches
+the handle) and ARTC with MuJoCo's contact do not (docs/results.md gives the measured
+outcome); those are kept as strict expected failures, which fail loudly (XPASS) once they
+capture, so the results and this note get updated.
 """
 from __future__ import annotations
 
@@ -50,10 +51,20 @@ def test_contact_forces_reported_for_every_place(capture):
     assert m["impulse_total_Ns"] >= 0.0 and all(v >= 0 for v in m["contact_count"].values())
 
 
-@pytest.mark.xfail(strict=True, reason="non-reproduction: the handle does not end caged in our model "
-                                       "(docs/results.md, capture section)")
-def test_handle_caged(capture):
-    _, _, m = capture
+def test_artc_analytic_cages_the_handle(capture):
+    """ARTC with the analytic contact ends with the handle caged (the seed's claim)."""
+    path, _, m = capture
+    if path.stem != "artc_analytic":
+        pytest.skip("checked for ARTC + analytic contact; the other three: test_handle_not_caged_yet")
+    assert m["captured"], m["capture_detail"]
+
+
+@pytest.mark.xfail(strict=True, reason="non-reproduction: TC never reaches the handle, and ARTC with MuJoCo's "
+                                       "contact does not end caged (docs/results.md, capture section)")
+def test_handle_not_caged_yet(capture):
+    path, _, m = capture
+    if path.stem == "artc_analytic":
+        pytest.xfail("caged: checked by test_artc_analytic_cages_the_handle")
     assert m["captured"], m["capture_detail"]
 
 

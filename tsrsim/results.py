@@ -301,8 +301,17 @@ def _capture_sentences(rows) -> list[str]:
                    "SPEC 1.2's start (psi = 90 deg) the handle must enter the open side of the fingers while the "
                    "gripper turns; the reference built on the nominal d_b0 = 0.30 m (plant 0.25 m) places the "
                    "capture centre 5 cm short of the handle, the impedance compliance backs the gripper off at the "
-                   "first contact, and the fingers close on their schedule (34 s to the 52 deg limit; the entry is "
-                   "free only while gamma1 >= 74 deg, t <= 22 s) whether or not the handle is in. Open work.")
+                   "first contact, and the fingers close on their schedule whether or not the handle is in. "
+                   "Open work.")
+    else:
+        caged = [m["variant"].label for m in rows if m.get("captured")]
+        missed = [m["variant"].label for m in rows if not m.get("captured") and m["variant"].label in
+                  ("artc analytic", "tc analytic", "artc mujoco", "tc mujoco")]
+        out.append(f"* Caged at the end: {', '.join(caged)}. Not caged: {', '.join(missed) or 'none'}. The capture "
+                   "depends on the finger timing (closing from t = 20 s, docs/decisions.md: the handle enters the "
+                   "open side at 36-39 s) and is not robust: TC never reaches the handle (its length error keeps "
+                   "the capture centre short), and with MuJoCo's contact the handle drifts out. The seed reports "
+                   "success for both controllers; ours does not reproduce that for TC.")
     out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
                "density and the control period are not given (SPEC 1.1-1.4, docs/decisions.md), so the "
                "numbers differ; the seed's alpha band (0.01 deg) is very tight for the seed's gain K_2 = 4.5 on "
