@@ -1,6 +1,8 @@
 """Speed of the detumble scenario: full loop vs a bare mj_step loop, in one run.
 
     python benchmarks/bench_detumble.py [--duration 30] [--controller none] [--repeat 3]
+    python benchmarks/bench_detumble.py --scenario vbar_capture --duration 60 --controller artc \
+        [--set tsr.contact.model=mujoco]
 
 Prints simulated seconds per wall second of
 
@@ -43,11 +45,13 @@ def main(argv=None) -> int:
     ap.add_argument("--orbit", choices=("on", "off"), default="on")
     ap.add_argument("--log", choices=("on", "off"), default="on")
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE", help="scenario override")
     args = ap.parse_args(argv)
     overrides = [f"duration_s={args.duration}", f"controller.name={args.controller}",
                  f"orbit.enabled={'true' if args.orbit == 'on' else 'false'}"]
     if args.controller not in ("tde_asmc", "tde"):
         overrides.append("controller.params={}")
+    overrides += args.set
     sc = load_scenario(args.scenario, overrides)
     sim = Simulation(sc)
     sim.system.reset()
