@@ -15,7 +15,7 @@ import pytest
 from scipy.optimize import lsq_linear
 
 from tsrsim.contact import (
-    MIN_IMPEDANCE, TSR_PLACES, AnalyticContact, ContactPlace, MujocoContact, PerStageCallback, PlaneFace,
+    MIN_IMPEDANCE, TSR_PLACES, AnalyticContact, ContactPlace, MujocoContact, PlaneFace,
     add_mujoco_pairs, closest_points_segments, contact_mass, disable_mujoco_pairs,
     mujoco_contact_params,
 )
@@ -328,8 +328,9 @@ def _run(mode, m, d, contact, n):
     if mode == "held":
         with external:
             contact.step_held(external.loads, n)
-    else:
-        with PerStageCallback(contact, external):
+    else:  # per stage: the contact inside the passive callback, as the TSR system runs it
+        external.contact = contact
+        with external:
             mujoco.mj_step(m, d, n)
 
 

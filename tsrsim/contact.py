@@ -434,9 +434,9 @@ class AnalyticContact:
 
     * held: :meth:`apply` adds the loads to ``ExternalForces.loads`` (held over the next
       physics step); :meth:`step_held` does it once per physics step;
-    * per stage: :meth:`passive` evaluates at the integrator stage's state and adds the
-      forces to ``qfrc_passive`` (inside a Python passive callback; see
-      :class:`PerStageCallback`).
+    * per stage: ``ExternalForces(model, data, orbital, contact=this)`` evaluates it at every
+      integrator stage inside the (native) passive callback, with the orbital forces; or
+      :meth:`passive` adds the forces to ``qfrc_passive`` from a user's own Python callback.
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, places=TSR_PLACES,
@@ -561,41 +561,6 @@ class AnalyticContact:
             force_O=force, point_O=point, wrench_O=_wrench_about(force, point, ref) * active[:, None],
             reference_point_O=ref, n_contacts=active.astype(int),
         )
-
-
-class PerStageCallback:
-    """One Python passive callback: ``ExternalForces`` (its Python path) and the analytic contact.
-
-    Use instead of ``with external:`` when the contact is to be evaluated at every
-    integrator stage::
-
-        with PerStageCallback(contact, external):
-            mujoco.mj_step(model, data, n)
-
-    ``external`` may be None (then only the contact forces are applied).
-    """
-
-    def __init__(self, contact: AnalyticContact, external=None):
-        self.contact, self.external = contact, external
-        self._active = False
-
-    def __call__(self, model, data) -> None:
-        if self.external is not None:
-            self.external(model, data)
-        self.contact.passive(model, data)
-
-    def __enter__(self):
-        if mujoco.get_mjcb_passive() is not None:
-            raise RuntimeError("another passive-force callback is installed (one run at a time per process)")
-        mujoco.set_mjcb_passive(self)
-        self._active = True
-        return self
-
-    def __exit__(self, *exc):
-        if self._active:
-            mujoco.set_mjcb_passive(None)
-        self._active = False
-        return False
 
 
 def disable_mujoco_pairs(spec_or_model, places=TSR_PLACES, handle_geom: str = TSR_HANDLE_GEOM) -> None:
