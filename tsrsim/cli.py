@@ -94,7 +94,7 @@ def cmd_summary(args) -> int:
 def cmd_replay(args) -> int:
     from tsrsim.replay import replay
 
-    rep = replay(args.log, verify=args.verify)
+    rep = replay(args.log)
     if args.json:
         print(json.dumps(rep, indent=2))
     else:

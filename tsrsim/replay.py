@@ -41,7 +41,7 @@ def load_embedded(path):
     return scenario, model, (xml.decode() if xml else None), log
 
 
-def replay(path, verify: bool = True) -> dict:
+def replay(path) -> dict:
     """Re-run the logged scenario on the logged model; compare with the logged states.
 
     Returns a dict with ``max_abs_state_diff`` (over every logged q and qd), the step count

@@ -137,6 +137,7 @@ class TSRSystem:
         self._psi_t_unwrapped = 0.0
         self._psi_t_last = 0.0
         self._report = None
+        self._coords = None
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -147,6 +148,7 @@ class TSRSystem:
                          psidot=math.radians(ini.psi_dot_deg_s))
         self._psi_t_last = self._psi_t_unwrapped = _yaw(self.data.xmat[self._target_id])
         self._report = None
+        self._coords = None
 
     def controller_extra(self) -> dict:
         nom = self.scenario.tsr.nominal
@@ -183,7 +185,7 @@ class TSRSystem:
 
     def measure(self, t: float) -> TSRMeasurement:
         m, d = self.model, self.data
-        c = tm.tether_coordinates(m, d)
+        self._coords = c = tm.tether_coordinates(m, d)
         mujoco.mj_rnePostConstraint(m, d)  # cacc for the accelerations below
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
         v_h = self._vel6[3:5].copy()
@@ -236,7 +238,8 @@ class TSRSystem:
     def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
         m, d = self.model, self.data
         t = t_ns * 1e-9
-        c = tm.tether_coordinates(m, d)
+        # The loop logs the state it last measured: reuse those coordinates.
+        c = self._coords if self._coords is not None else tm.tether_coordinates(m, d)
         log.write(self._ch_state, t_ns, {
             "t": t,
             "xi": {"l": c.l, "alpha": c.alpha, "psi": c.psi},
