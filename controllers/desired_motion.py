@@ -52,6 +52,8 @@ class QuinticRateDecay:
         """Scalars (c_q, c_qd, c_qdd), with q_d = q0 + c_q qd0, qd_d = c_qd qd0, qdd_d = c_qdd qd0."""
         if not t >= 0.0:  # also rejects NaN
             raise ValueError(f"t: expected a time >= 0 s, found {t!r}")
+        # controllers.tde._tde_step_kernel repeats these operations in this order (compiled;
+        # tests/test_controller_kernels.py checks that both agree): change both together.
         T_d = self.T_d
         if t >= T_d:
             return 0.5 * T_d, 0.0, 0.0

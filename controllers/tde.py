@@ -10,6 +10,7 @@ import numbers
 from dataclasses import dataclass, field, fields
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 
 from controllers import ControllerContext, register
@@ -39,6 +40,10 @@ DEFAULT_T_D = 15.0
 SEED_H_BAR = (1.05, 0.02, 0.02, 0.02, 0.36, 0.36, 0.36)  # kg m^2 (base), kg m^2 (joints)
 SEED_K_LAMBDA = tuple(1e-3 * v for v in (3.2, 1.5, 0.9, 0.3, 8.0, 4.8, 1.6))  # 1/s
 SEED_BETA = tuple(1e-3 * v for v in (0.5, 0.06, 0.04, 0.01, 0.06, 0.04, 0.01))  # 1/s
+
+# |s_i| is floored at this (rad/s) in the 1/|s_i| branch of the TDE-ASMC adaptive law (see
+# controllers.tde_asmc.adaptive_gain_rate; defined here for the shared kernel).
+_S_FLOOR = 1e-12
 
 
 #: Changes of the "tuned" parameter set from the seed's printed values (see
@@ -184,6 +189,151 @@ class TDEGains:
         return cls(**params)
 
 
+# ---------------------------------------------------------------------------------- kernel
+# The law's numbers live in two contiguous float64 arrays shared by the compiled kernel and
+# the numpy reference (:meth:`TDEController._reference_step`), so either can run any step:
+#
+# * ``P``: scalars (slots ``_P_*``): the history flag and time of the last step, L, 1/L, the
+#   period tolerance, mode flags, T_d and 1/delta;
+# * ``S``: an (``_N_ROWS``, n) block, one coordinate vector per row (``_R_*``): first the
+#   rows that :meth:`TDEController.state` returns, in its key order, then the explicit state
+#   and scratch, then the constant gain vectors.
+#
+# The full-matrix H_bar is a separate (n, n) argument ((1, 1) zeros for the diagonal case).
+_P_HIST = 0  # 1.0 once a step has run since reset()
+_P_T_PREV = 1  # time of the last step, s (NaN after reset)
+_P_L = 2  # control period L, s
+_P_INV_L = 3  # 1/L
+_P_DT_TOL = 4  # tolerance of the period check, s
+_P_EXACT = 5  # 1.0: qdd(t-L) = measurement.qdd; 0.0: backward difference of the rates
+_P_FULL_H = 6  # 1.0: H_bar is the matrix argument; 0.0: the diagonal row _R_H_DIAG
+_P_QUINTIC = 7  # 1.0: the kernel evaluates the QuinticRateDecay (q0, qd0, T_d); 0.0: Python did
+_P_T_D = 8  # detumble time of the quintic, s
+_P_ASMC = 9  # 1.0: add the adaptive sliding-mode term (seed eq. 10-12)
+_P_INV_DELTA = 10  # 1/delta of sgn_delta
+_N_P = 11
+
+# state() rows, in key order (TDE: the first 8; TDE-ASMC: all 11)
+_R_E, _R_ED, _R_S, _R_Q_D, _R_QD_D, _R_QDD_D, _R_GAMMA, _R_QDD_PREV, _R_K, _R_KDOT, _R_SGN = range(11)
+# explicit state and scratch
+_R_TAU_PREV, _R_QD_PREV, _R_V, _R_TMP, _R_SWITCH = range(11, 16)
+# constant gains (packed once in __init__)
+_R_K_LAMBDA, _R_BETA, _R_H_DIAG, _R_Q0, _R_QD0, _R_EPS, _R_PHI_A, _R_MPHI_A, _R_PHI0_A0 = range(16, 25)
+_N_ROWS = 25
+_N_WORK_ROWS = 16  # rows 0.._R_SWITCH: zeroed by reset()
+#: names of the row views kept as attributes (the reference code's working arrays)
+_ROW_ATTRS = ("_e", "_ed", "_s", "_q_d", "_qd_d", "_qdd_d", "_Gamma_hat", "_qdd_prev", "_k", "_kdot",
+              "_sgn", "_tau_prev", "_qd_prev", "_v", "_tmp", "_switch")
+
+#: kernel return codes (0: a command was computed)
+_ERR_PERIOD = 1  # t is not the previous time + L
+_ERR_TIME = 2  # t < 0 (or NaN) for the quintic desired motion
+
+
+@numba.njit(cache=True)
+def _tde_step_kernel(t, q, qd, qdd, H, P, S):  # pragma: no cover - compiled
+    """One step of the TDE law (5, 7, 8), plus the ASMC term (10-12) if ``P[_P_ASMC]``.
+
+    The same operations, in the same order, as :meth:`TDEController._reference_step` (and
+    ``TDEASMCController._add_robust_term``); writes the new command into ``S[_R_TAU_PREV]``.
+    Returns 0, or an ``_ERR_*`` code (at the point where the reference would raise).
+    """
+    n = q.shape[0]
+    e, ed, s = S[_R_E], S[_R_ED], S[_R_S]
+    q_d, qd_d, qdd_d = S[_R_Q_D], S[_R_QD_D], S[_R_QDD_D]
+    Gamma_hat, qdd_prev = S[_R_GAMMA], S[_R_QDD_PREV]
+    tau_prev, qd_prev, v, tmp = S[_R_TAU_PREV], S[_R_QD_PREV], S[_R_V], S[_R_TMP]
+    K_lambda, beta = S[_R_K_LAMBDA], S[_R_BETA]
+    has_history = P[_P_HIST] != 0.0
+    if has_history:
+        if abs(t - P[_P_T_PREV] - P[_P_L]) > P[_P_DT_TOL]:
+            return _ERR_PERIOD
+        if P[_P_EXACT] != 0.0:
+            for i in range(n):
+                qdd_prev[i] = qdd[i]
+        else:
+            inv_L = P[_P_INV_L]
+            for i in range(n):
+                qdd_prev[i] = (qd[i] - qd_prev[i]) * inv_L
+    else:
+        for i in range(n):
+            qdd_prev[i] = 0.0  # and tau_prev is 0 (reset)
+
+    if P[_P_QUINTIC] != 0.0:  # QuinticRateDecay.evaluate_into
+        if not t >= 0.0:
+            return _ERR_TIME
+        # QuinticRateDecay.coefficients, the same operations in the same order (written out
+        # here: numba's cache would not notice a change of a function in another file)
+        T_d = P[_P_T_D]
+        if t >= T_d:
+            c_q, c_qd, c_qdd = 0.5 * T_d, 0.0, 0.0
+        else:
+            x = t / T_d
+            x2 = x * x
+            x3 = x2 * x
+            c_q = T_d * x * (1.0 + x3 * (-2.5 + x * (3.0 - x)))
+            c_qd = 1.0 - x3 * (10.0 + x * (-15.0 + 6.0 * x))
+            one_minus_x = 1.0 - x
+            c_qdd = -30.0 * x2 * one_minus_x * one_minus_x / T_d
+        q0, qd0 = S[_R_Q0], S[_R_QD0]
+        for i in range(n):
+            q_d[i] = qd0[i] * c_q + q0[i]
+            qd_d[i] = qd0[i] * c_qd
+            qdd_d[i] = qd0[i] * c_qdd
+
+    for i in range(n):
+        e[i] = q_d[i] - q[i]
+        ed[i] = qd_d[i] - qd[i]
+        s[i] = K_lambda[i] * e[i] + ed[i]  # (5)
+        tmp[i] = beta[i] * s[i]
+        v[i] = (K_lambda[i] * ed[i] + qdd_d[i]) + tmp[i]
+
+    if P[_P_ASMC] != 0.0:  # TDEASMCController._add_robust_term
+        k, kdot, sgn, switch = S[_R_K], S[_R_KDOT], S[_R_SGN], S[_R_SWITCH]
+        eps, phi_a, mphi_a, phi0_a0 = S[_R_EPS], S[_R_PHI_A], S[_R_MPHI_A], S[_R_PHI0_A0]
+        L, inv_delta = P[_P_L], P[_P_INV_DELTA]
+        for i in range(n):
+            if has_history:  # advance k over the period just ended; np.maximum(k, 0) keeps NaN
+                ki = k[i] + kdot[i] * L
+                if ki < 0.0:
+                    ki = 0.0
+                k[i] = ki
+            x = s[i] * inv_delta  # sat_signum (11): np.minimum / np.maximum keep NaN
+            if x > 1.0:
+                x = 1.0
+            if x < -1.0:
+                x = -1.0
+            sgn[i] = x
+            switch[i] = k[i] * x
+            v[i] += switch[i]
+            a = abs(s[i])  # adaptive_gain_rate (12)
+            if k[i] <= 0.0:
+                kdot[i] = phi0_a0[i] * a
+            elif a < eps[i]:
+                kdot[i] = mphi_a[i] / (a if a >= _S_FLOOR else _S_FLOOR)
+            else:
+                kdot[i] = phi_a[i] * a
+
+    if P[_P_FULL_H] != 0.0:
+        Hq = np.dot(H, qdd_prev)  # the BLAS product numpy's np.dot uses
+        for i in range(n):
+            Gamma_hat[i] = tau_prev[i] - Hq[i]  # (7)
+        Hv = np.dot(H, v)
+        for i in range(n):
+            tau_prev[i] = Hv[i] + Gamma_hat[i]  # (8)
+    else:
+        H_diag = S[_R_H_DIAG]
+        for i in range(n):
+            Gamma_hat[i] = tau_prev[i] - H_diag[i] * qdd_prev[i]  # (7)
+            tau_prev[i] = H_diag[i] * v[i] + Gamma_hat[i]  # (8)
+
+    for i in range(n):
+        qd_prev[i] = qd[i]
+    P[_P_T_PREV] = t
+    P[_P_HIST] = 1.0
+    return 0
+
+
 # ------------------------------------------------------------------------------ controller
 class TDEController:
     r"""TDE control of the 7 coordinates q = (theta_b, q_a1..3, q_b1..3) (SPEC 2.3).
@@ -233,6 +383,14 @@ class TDEController:
     ``step`` must be called once per control period: consecutive times must differ by
     ``control_dt`` (checked, relative tolerance 1e-6).
 
+    **Implementation.** The numerical body of :meth:`step` is one compiled kernel
+    (``_tde_step_kernel``, numba) over preallocated arrays; :meth:`_reference_step` is the
+    same law in numpy, kept as the reference the kernel is tested against
+    (``tests/test_controller_kernels.py``: agreement to rounding, in practice bit for bit).
+    Both share one state, so they can be mixed step by step. A
+    :class:`~controllers.desired_motion.QuinticRateDecay` (exactly that class) is evaluated
+    inside the kernel; any other ``desired`` is evaluated in Python before the kernel runs.
+
     Args:
       gains: the gains (:class:`TDEGains`).
       desired: reference generator with ``evaluate(t) -> (q_d, qd_d, qdd_d)`` (e.g.
@@ -240,12 +398,16 @@ class TDEController:
         if present, is used to avoid allocations.
       control_dt: control period L, s.
       n: number of coordinates (7).
+      H_matrix: full (n, n) inertia estimate replacing the diagonal ``gains.H_bar``, or None.
+      kernel: False makes :meth:`step` run the numpy reference (:meth:`_reference_step`).
     """
 
     name = "tde"
+    #: keys of :meth:`state`, in order (the first rows of the state block)
+    _state_keys = ("e", "e_dot", "s", "q_d", "qd_d", "qdd_d", "Gamma_hat", "qdd_prev")
 
     def __init__(self, gains: TDEGains, desired, control_dt: float, n: int = N_COORDS,
-                 H_matrix: np.ndarray | None = None):
+                 H_matrix: np.ndarray | None = None, *, kernel: bool = True):
         if not isinstance(gains, TDEGains):
             raise TypeError(f"gains: expected TDEGains, found {type(gains).__name__}")
         L = float(control_dt)
@@ -254,10 +416,8 @@ class TDEController:
         if gains.H_bar.shape != (n,):
             raise ValueError(f"gains: expected {n} entries per gain (n = {n}), found {gains.H_bar.shape[0]}")
         self.gains = gains
-        self.desired = desired
         self.control_dt = L
         self.n = n
-        self._evaluate_into = getattr(desired, "evaluate_into", None)
         self._exact = gains.acceleration == "exact"
         if H_matrix is not None:
             H_matrix = np.array(H_matrix, dtype=float)
@@ -265,40 +425,101 @@ class TDEController:
                 raise ValueError(f"H_matrix: expected a finite ({n}, {n}) matrix, found shape {H_matrix.shape}")
             H_matrix.setflags(write=False)
             self._H = H_matrix
-            self._Hmul = lambda x, out, H=H_matrix: np.dot(H, x, out=out)
         else:
             self._H = gains.H_bar
-            self._Hmul = lambda x, out, H=gains.H_bar: np.multiply(H, x, out=out)
+        self._H_full = H_matrix is not None
+        # the kernel's H argument: a private writable C-contiguous copy (one numba signature)
+        self._H_kernel = np.array(self._H, dtype=float) if self._H_full else np.zeros((1, 1))
         self._K_lambda = gains.K_lambda
         self._beta = gains.beta
         self._shape = (n,)
         self._inv_L = 1.0 / L
         self._dt_tol = 1e-6 * L
-        # Working arrays, reused every step (the law's explicit state is below in reset()).
-        self._q_d, self._qd_d, self._qdd_d = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._e, self._ed, self._s = np.zeros(n), np.zeros(n), np.zeros(n)
-        self._v = np.zeros(n)  # desired closed-loop acceleration, rad/s^2
-        self._tmp = np.zeros(n)
-        self._Gamma_hat = np.zeros(n)
-        # Explicit state: the previous command, rate and time (the TDE's one-sample memory).
-        self._tau_prev = np.zeros(n)
-        self._qd_prev = np.zeros(n)
-        self._qdd_prev = np.zeros(n)
-        self._t_prev = math.nan
+        # Every number of the law, in the two arrays of the kernel (see _P_* and _R_* above).
+        self._P = np.zeros(_N_P)
+        self._S = np.zeros((_N_ROWS, n))
+        self._bind_rows()
+        P, S = self._P, self._S
+        P[_P_L], P[_P_INV_L], P[_P_DT_TOL] = L, self._inv_L, self._dt_tol
+        P[_P_EXACT] = float(self._exact)
+        P[_P_FULL_H] = float(self._H_full)
+        S[_R_K_LAMBDA], S[_R_BETA] = self._K_lambda, self._beta
+        if not self._H_full:
+            S[_R_H_DIAG] = self._H
+        self._pack_gains()
+        self.desired = desired  # (packs a quintic's q0, qd0, T_d)
+        # Explicit state: the previous command, rate and time (the TDE's one-sample memory),
+        # rows _R_TAU_PREV, _R_QD_PREV and P[_P_T_PREV]; _has_history mirrors P[_P_HIST].
         self._has_history = False
+        self._kernel = bool(kernel)
+        if not self._kernel:
+            self.step = self._reference_step
         self.reset()
+
+    @property
+    def kernel(self) -> bool:
+        """Whether :meth:`step` runs the compiled kernel (False: the numpy reference)."""
+        return self._kernel
+
+    def _bind_rows(self) -> None:
+        """The row views of the state block, as the reference code's working arrays."""
+        for name, row in zip(_ROW_ATTRS, self._S):
+            setattr(self, name, row)
+
+    def _pack_gains(self) -> None:
+        """Hook for subclasses: put their constant gains into ``self._P`` / ``self._S``."""
+
+    @property
+    def desired(self):
+        """The reference generator (assigning one re-binds the kernel to it)."""
+        return self._desired
+
+    @desired.setter
+    def desired(self, desired) -> None:
+        self._desired = desired
+        self._evaluate_into = getattr(desired, "evaluate_into", None)
+        quintic = type(desired) is QuinticRateDecay
+        self._desired_in_python = not quintic
+        self._P[_P_QUINTIC] = float(quintic)
+        if quintic:
+            self._P[_P_T_D] = desired.T_d
+            self._S[_R_Q0], self._S[_R_QD0] = desired.q0, desired.qd0
+
+    @property
+    def _t_prev(self) -> float:
+        """Time of the last step, s (NaN after reset)."""
+        return float(self._P[_P_T_PREV])
+
+    def __getstate__(self):  # row views and the bound step do not survive copy/pickle as views
+        state = self.__dict__.copy()
+        for name in _ROW_ATTRS + ("step",):
+            state.pop(name, None)
+        return state
+
+    def __setstate__(self, state):
+        self.__dict__.update(state)
+        self._bind_rows()
+        if not self._kernel:
+            self.step = self._reference_step
 
     # -------------------------------------------------------------------------- state
     def reset(self) -> None:
         """Forget the history: the next step is a first step (tau(t-L) = qdd(t-L) = 0)."""
         self._has_history = False
-        self._t_prev = math.nan
-        for a in (self._tau_prev, self._qd_prev, self._qdd_prev, self._Gamma_hat,
-                  self._q_d, self._qd_d, self._qdd_d, self._e, self._ed, self._s, self._v):
-            a.fill(0.0)
+        self._P[_P_HIST] = 0.0
+        self._P[_P_T_PREV] = math.nan
+        self._S[:_N_WORK_ROWS].fill(0.0)
 
     def state(self) -> dict[str, np.ndarray]:
-        """Copies of e, e', s, q_d, qd_d, qdd_d, Gamma_hat and qdd(t-L) of the last step."""
+        """Copies of e, e', s, q_d, qd_d, qdd_d, Gamma_hat and qdd(t-L) of the last step.
+
+        (TDE-ASMC adds k, the gains used in the last command, k_dot and sgn_delta(s).)
+        """
+        # one copy of the leading rows of the state block; each value is a row of it
+        return dict(zip(self._state_keys, self._S[:len(self._state_keys)].copy()))
+
+    def _reference_state(self) -> dict[str, np.ndarray]:
+        """:meth:`state` as separate copies (the original implementation; for the tests)."""
         return {
             "e": self._e.copy(),
             "e_dot": self._ed.copy(),
@@ -318,11 +539,74 @@ class TDEController:
         u = np.asarray(tau_applied, dtype=float)
         if u.shape != self._shape:
             raise ValueError(f"tau_applied: expected shape {self._shape}, found {u.shape}")
-        self._tau_prev[:] = u
+        self._tau_prev[...] = u  # (as [:] for this 1-D row; cheaper)
 
     # --------------------------------------------------------------------------- law
     def step(self, t: float, measurement: JointMeasurement) -> np.ndarray:
         """The command tau(t) (N m, shape (n,), a new array) for the measurement at ``t`` (s)."""
+        q, qd = measurement.q, measurement.qd
+        shape = self._shape
+        if q.shape != shape or qd.shape != shape:
+            raise ValueError(
+                f"measurement: expected q and qd of shape {shape}, found {q.shape} and {qd.shape}"
+            )
+        if self._exact:
+            qdd = measurement.qdd
+            if qdd is None or qdd.shape != shape:
+                if self._has_history:
+                    self._check_period(t)  # (the reference checks the period first)
+                    self._raise_bad_qdd(qdd)
+                qdd = qd  # ignored at the first step
+        else:
+            qdd = qd  # unused: the kernel differences the rates
+        if not self._has_history:
+            self._check_names(measurement)
+        tk = t if type(t) is float else float(t)
+        if self._desired_in_python:
+            self._evaluate_desired(t)
+        code = _tde_step_kernel(tk, q, qd, qdd, self._H_kernel, self._P, self._S)
+        if code:
+            self._raise_kernel_error(code, t)
+        self._has_history = True
+        return self._tau_prev.copy()
+
+    def _evaluate_desired(self, t) -> None:
+        """The desired motion of a non-quintic ``desired`` into rows q_d, qd_d, qdd_d.
+
+        The period is checked first (as the reference does), so a rejected step leaves the
+        state as it was; only if ``desired`` itself raises does qdd(t-L) differ from the
+        reference's (which updates it first), and that step has no result.
+        """
+        if self._has_history:
+            self._check_period(t)
+        q_d, qd_d, qdd_d = self._q_d, self._qd_d, self._qdd_d
+        if self._evaluate_into is not None:
+            self._evaluate_into(t, q_d, qd_d, qdd_d)
+        else:
+            q_d[:], qd_d[:], qdd_d[:] = self.desired.evaluate(t)
+
+    def _check_period(self, t) -> None:
+        t_prev = self._t_prev
+        if abs(t - t_prev - self.control_dt) > self._dt_tol:
+            raise ValueError(
+                f"t: expected {t_prev + self.control_dt!r} (previous step + control_dt), found {t!r}"
+            )
+
+    def _raise_bad_qdd(self, qdd) -> None:
+        raise ValueError(
+            "measurement.qdd: acceleration='exact' expects the simulator's accelerations "
+            f"of shape {self._shape}, found {None if qdd is None else qdd.shape}"
+        )
+
+    def _raise_kernel_error(self, code: int, t) -> None:
+        if code == _ERR_PERIOD:
+            self._check_period(t)
+        elif code == _ERR_TIME:
+            self.desired.coefficients(t)  # raises its own ValueError
+        raise RuntimeError(f"TDE kernel: unexpected return code {code} at t = {t!r}")
+
+    def _reference_step(self, t: float, measurement: JointMeasurement) -> np.ndarray:
+        """:meth:`step` in numpy: the reference implementation of the law (same state)."""
         q, qd = measurement.q, measurement.qd
         if q.shape != self._shape or qd.shape != self._shape:
             raise ValueError(
@@ -330,17 +614,11 @@ class TDEController:
             )
         qdd_prev, tau_prev, tmp = self._qdd_prev, self._tau_prev, self._tmp
         if self._has_history:
-            if abs(t - self._t_prev - self.control_dt) > self._dt_tol:
-                raise ValueError(
-                    f"t: expected {self._t_prev + self.control_dt!r} (previous step + control_dt), found {t!r}"
-                )
+            self._check_period(t)
             if self._exact:
                 qdd = measurement.qdd
                 if qdd is None or qdd.shape != self._shape:
-                    raise ValueError(
-                        "measurement.qdd: acceleration='exact' expects the simulator's accelerations "
-                        f"of shape {self._shape}, found {None if qdd is None else qdd.shape}"
-                    )
+                    self._raise_bad_qdd(qdd)
                 qdd_prev[:] = qdd
             else:
                 np.subtract(qd, self._qd_prev, out=qdd_prev)
@@ -373,9 +651,16 @@ class TDEController:
         tau_prev += Gamma_hat  # (8); tau_prev now holds tau(t) for the next step
 
         self._qd_prev[:] = qd
-        self._t_prev = t
+        self._P[_P_T_PREV] = t
+        self._P[_P_HIST] = 1.0
         self._has_history = True
         return tau_prev.copy()
+
+    def _Hmul(self, x: np.ndarray, out: np.ndarray) -> np.ndarray:
+        """H_bar x into ``out`` (matrix product, or elementwise for the diagonal estimate)."""
+        if self._H_full:
+            return np.dot(self._H, x, out=out)
+        return np.multiply(self._H, x, out=out)
 
     def _add_robust_term(self, s: np.ndarray, v: np.ndarray) -> None:
         """Hook for subclasses: add a robust acceleration term to ``v`` in place (none here)."""

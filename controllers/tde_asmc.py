@@ -13,6 +13,13 @@ import numpy as np
 
 from controllers import ControllerContext, register
 from controllers.tde import (
+    _P_ASMC,
+    _P_INV_DELTA,
+    _R_EPS,
+    _R_MPHI_A,
+    _R_PHI0_A0,
+    _R_PHI_A,
+    _S_FLOOR,
     N_COORDS,
     SEED_BETA,
     SEED_H_BAR,
@@ -70,9 +77,9 @@ GAIN_SETS: dict[str, dict[str, Any]] = {
 _TUNED_OVERRIDES: dict[str, Any] = dict(TUNED_INERTIA)
 GAIN_SETS["tuned"] = {**GAIN_SETS["seed"], **_TUNED_OVERRIDES}
 
-# |s_i| is floored at this (rad/s) in the 1/|s_i| branch so that the rate stays finite; any
-# rate below -k_i/L empties the gain within one period, so the floor changes nothing else.
-_S_FLOOR = 1e-12
+# |s_i| is floored at _S_FLOOR = 1e-12 rad/s (controllers.tde) in the 1/|s_i| branch so that
+# the rate stays finite; any rate below -k_i/L empties the gain within one period, so the
+# floor changes nothing else.
 
 
 @dataclass(frozen=True, eq=False)
@@ -179,27 +186,33 @@ class TDEASMCController(TDEController):
     name = "tde_asmc"
 
     def __init__(self, gains: TDEASMCGains, desired, control_dt: float, n: int = N_COORDS,
-                 H_matrix: np.ndarray | None = None):
+                 H_matrix: np.ndarray | None = None, *, kernel: bool = True):
         if not isinstance(gains, TDEASMCGains):
             raise TypeError(f"gains: expected TDEASMCGains, found {type(gains).__name__}")
-        self._k = np.zeros(n)
-        self._kdot = np.zeros(n)
-        self._sgn = np.zeros(n)
-        self._switch = np.zeros(n)
-        super().__init__(gains, desired, control_dt, n, H_matrix=H_matrix)
+        # k, k_dot, sgn_delta and the switch term are rows of the state block (self._k, ...)
+        super().__init__(gains, desired, control_dt, n, H_matrix=H_matrix, kernel=kernel)
+
+    _state_keys = TDEController._state_keys + ("k", "k_dot", "sgn_delta")
+
+    def _pack_gains(self) -> None:
+        g, P, S = self.gains, self._P, self._S
+        P[_P_ASMC] = 1.0
+        P[_P_INV_DELTA] = 1.0 / g.delta  # as sat_signum
+        S[_R_EPS], S[_R_PHI_A], S[_R_MPHI_A], S[_R_PHI0_A0] = (
+            g.eps, g._phi_over_alpha, g._minus_phi_alpha, g._phi0_over_alpha0)
 
     log_keys = TDEController.log_keys + ("k",)
 
     def reset(self) -> None:
         """Forget the TDE history; switching gains back to ``k0``."""
-        super().reset()
+        super().reset()  # (zeroes k_dot and sgn_delta too)
         self._k[:] = self.gains.k0
-        self._kdot.fill(0.0)
-        self._sgn.fill(0.0)
 
-    def state(self) -> dict[str, np.ndarray]:
-        """TDE state plus k (gains used in the last command), k_dot and sgn_delta(s)."""
-        out = super().state()
+    # state(): the TDE state plus k (gains used in the last command), k_dot and sgn_delta(s),
+    # from the rows named by _state_keys.
+
+    def _reference_state(self) -> dict[str, np.ndarray]:
+        out = super()._reference_state()
         out["k"] = self._k.copy()
         out["k_dot"] = self._kdot.copy()
         out["sgn_delta"] = self._sgn.copy()
