@@ -3,7 +3,10 @@
     python benchmarks/bench_controllers.py [--scenario detumble] [--duration 30]
 
 Runs the scenario once per controller (no log), recording every measurement the controller
-saw, then replays those measurements through a fresh controller and times ``step`` alone.
+saw, then replays those measurements through a fresh controller and times ``step`` alone
+(best of ``--repeat``). For controllers with a numpy reference of a compiled kernel
+(``_reference_step``: tde, tde_asmc) it also times the reference, and ``state()`` against
+``_reference_state()``; ``record_applied`` is timed where the controller has it.
 """
 from __future__ import annotations
 
@@ -16,6 +19,18 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
 from tsrsim.sim import Simulation  # noqa: E402
+
+
+def _best_per_call(fn, seen, repeat, reset):
+    """Best over ``repeat`` passes of the mean cost (s) of ``fn(t, m)`` over ``seen``."""
+    best = float("inf")
+    for _ in range(repeat):
+        reset()
+        t0 = time.perf_counter()
+        for t, m in seen:
+            fn(t, m)
+        best = min(best, time.perf_counter() - t0)
+    return best / len(seen)
 
 
 def main(argv=None) -> int:
@@ -38,14 +53,27 @@ def main(argv=None) -> int:
         sim.controller.step = recording
         res = sim.run(None)
         controller = Simulation(sc).controller  # a fresh instance, same gains
-        best = float("inf")
-        for _ in range(args.repeat):
+        controller.reset()
+        controller.step(*seen[0])  # (compiles or loads the kernel, outside the timing)
+        step = _best_per_call(controller.step, seen, args.repeat, controller.reset)
+        line = f"{name:<10} {len(seen)} steps ({res.status}): {step * 1e6:7.2f} us per step"
+        reference = getattr(controller, "_reference_step", None)
+        if reference is not None:
+            ref = _best_per_call(reference, seen, args.repeat, controller.reset)
+            line += f" (numpy reference {ref * 1e6:6.2f} us, {ref / step:4.1f}x)"
+        print(line)
+        extras = []
+        if hasattr(controller, "_reference_state"):
+            st = _best_per_call(lambda t, m: controller.state(), seen, args.repeat, lambda: None)
+            st_ref = _best_per_call(lambda t, m: controller._reference_state(), seen, args.repeat, lambda: None)
+            extras.append(f"state() {st * 1e6:5.2f} us (reference {st_ref * 1e6:5.2f} us)")
+        if hasattr(controller, "record_applied"):
             controller.reset()
-            t0 = time.perf_counter()
-            for t, m in seen:
-                controller.step(t, m)
-            best = min(best, time.perf_counter() - t0)
-        print(f"{name:<10} {len(seen)} steps ({res.status}): {best / len(seen) * 1e6:7.2f} us per step")
+            u = controller.step(*seen[0])  # a command of the right shape
+            rec = _best_per_call(lambda t, m: controller.record_applied(u), seen, args.repeat, lambda: None)
+            extras.append(f"record_applied {rec * 1e6:5.2f} us")
+        if extras:
+            print(f"{'':<10} " + ", ".join(extras))
     return 0
 
 
