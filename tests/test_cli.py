@@ -125,12 +125,12 @@ def test_divergence_exits_1_and_finalises_the_log(tmp_path):
     assert not log.truncated and len(log.messages["/dual_arm/state"]) > 10
 
 
-def _start_long_run(tmp_path):
+def _start_long_run(tmp_path, **popen):
     out = tmp_path / "long.mcap"
     env = {**os.environ, "PYTHONPATH": str(REPO), "MUJOCO_GL": "egl"}
     proc = subprocess.Popen([sys.executable, "-m", "tsrsim", "run", "detumble", "--duration", "3000",
                              "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
-                            text=True, env=env)
+                            text=True, env=env, **popen)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # wait until some chunks are on disk
         if out.exists() and out.stat().st_size > 600_000:
@@ -152,10 +152,29 @@ def test_interrupt_finalises_the_log(tmp_path, sig):
     assert len(log.messages["/dual_arm/state"]) > 100
 
 
-def test_kill_9_keeps_every_completed_chunk(tmp_path):
+def test_kill_9_of_the_simulation_leaves_a_complete_log(tmp_path):
+    """The writer process (tsrsim.logproc) outlives a killed simulation: it writes the records
+    it was sent and closes the file properly."""
     proc, out = _start_long_run(tmp_path)
     proc.kill()
     proc.wait(timeout=30)
+    deadline = time.monotonic() + 30
+    log = read_log(out)
+    while log.truncated and time.monotonic() < deadline:
+        time.sleep(0.2)
+        log = read_log(out)
+    assert not log.truncated, log.truncation_reason
+    t = [t_ns for t_ns, _ in log.messages["/dual_arm/state"]]
+    assert len(t) > 100 and t == sorted(t)
+
+
+def test_kill_9_of_every_process_keeps_every_completed_chunk(tmp_path):
+    """kill -9 of the run's whole process group (simulation and writer): the file has no
+    summary, and tsrsim's reader returns every message of the completed chunks."""
+    proc, out = _start_long_run(tmp_path, start_new_session=True)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait(timeout=30)
+    time.sleep(0.5)  # the writer is killed too (same group); nothing writes any more
     log = read_log(out)
     assert log.truncated
     t = [t_ns for t_ns, _ in log.messages["/dual_arm/state"]]

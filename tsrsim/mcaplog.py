@@ -51,6 +51,8 @@ from mcap.data_stream import RecordBuilder
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.reader import SeekingReader
+from tsrsim.rowenc import index_records
+
 from mcap.records import (
     Attachment,
     AttachmentIndex,
@@ -466,19 +468,97 @@ class LogWriter:
             self._finish_chunk()
             self._next_flush_ns = (t_ns // self._flush_period_ns + 1) * self._flush_period_ns
 
+    def write_rows(self, template, t_ns, values, inserts=()) -> None:
+        """Append the messages of ``template`` (a :class:`tsrsim.rowenc.RowTemplate`) for each
+        row of ``values`` (rows x ``template.n_numbers``) at simulation times ``t_ns`` (int ns,
+        non-decreasing, one per row): the same records :meth:`write` makes of the equivalent
+        dicts, encoded as a block. ``inserts``: ``(row, channel_id, message dict)`` written just
+        before that row's messages (rows in increasing order). The chunk size and flush period
+        are checked after the block."""
+        t_ns = np.asarray(t_ns, dtype=np.int64)
+        if t_ns.size == 0:
+            return
+        seq = np.empty(template.n_messages, dtype=np.int64)
+        for j, c in enumerate(template.channels.tolist()):
+            q = self._sequence.get(c)
+            if q is None:
+                self._check_open()
+                raise ValueError(f"unknown channel id {c}; register it with channel() first")
+            seq[j] = q
+        if t_ns[0] < self._t_last_ns or (t_ns.size > 1 and bool((t_ns[1:] < t_ns[:-1]).any())):
+            raise ValueError(f"t_ns must be >= 0 and non-decreasing: {int(t_ns[0])} after {self._t_last_ns}")
+        records = []
+        for row, channel_id, message in inserts:
+            records.append((row, self._record(channel_id, int(t_ns[row]), message)))
+        data, offsets = template.encode(values, RUN_EPOCH_NS + t_ns, seq)
+        starts = offsets[::template.n_messages].tolist()  # where each row's records begin
+        if records:
+            view, parts, prev = memoryview(data), [], 0
+            added = [0] * len(starts)  # bytes inserted before each row's start
+            for row, record in records:
+                parts += [view[prev:starts[row]], record]
+                prev = starts[row]
+                if row + 1 < len(added):
+                    added[row + 1] += len(record)
+            parts.append(view[prev:])
+            data = b"".join(parts)
+            total = 0
+            for i in range(len(starts)):  # an insert belongs to (opens) its row
+                total += added[i]
+                starts[i] += total
+        # Row by row into chunks, a chunk written once it is over the size (as write() does).
+        view = memoryview(data)
+        starts.append(len(data))
+        chunk, i0 = self._items[-1], 0
+        for i in range(1, len(starts)):
+            if len(chunk.buf) + starts[i] - starts[i0] > self._chunk_size:
+                chunk.buf += view[starts[i0]:starts[i]]
+                self._finish_chunk()
+                chunk, i0 = self._items[-1], i
+        chunk.buf += view[starts[i0]:]
+        for c, q in zip(template.channels.tolist(), seq.tolist()):
+            self._sequence[c] = q
+        self._t_last_ns = int(t_ns[-1])
+        self.messages_written += t_ns.size * template.n_messages
+        if len(chunk.buf) > self._chunk_size:
+            self._finish_chunk()
+        if self._t_last_ns >= self._next_flush_ns:
+            self._finish_chunk()
+            self._next_flush_ns = (self._t_last_ns // self._flush_period_ns + 1) * self._flush_period_ns
+
+    def _record(self, channel_id: int, t_ns: int, message: dict) -> bytes:
+        """One Message record of ``message`` (next sequence number of its channel, counted)."""
+        try:
+            data = orjson.dumps(message, _encode_default, _OPT)
+        except TypeError as exc:
+            raise TypeError(f"message on channel {channel_id} at t_ns={t_ns} is not JSON serialisable: {exc}") from None
+        sequence = self._sequence.get(channel_id)
+        if sequence is None:
+            self._check_open()
+            raise ValueError(f"unknown channel id {channel_id}; register it with channel() first")
+        sequence = (sequence + 1) & 0xFFFFFFFF
+        self._sequence[channel_id] = sequence
+        self.messages_written += 1
+        log_time = RUN_EPOCH_NS + t_ns
+        return _pack_head(_OP_MESSAGE, _MSG_FIELDS_LEN + len(data), channel_id, sequence, log_time, log_time) + data
+
+    def frame_transforms_message(self, t_ns: int, transforms) -> dict:
+        """The ``foxglove.FrameTransforms`` message :meth:`write_frame_transforms` writes."""
+        sec, nsec = divmod(RUN_EPOCH_NS + t_ns, 1_000_000_000)
+        stamp = {"sec": sec, "nsec": nsec}
+        return {"transforms": [
+            {"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
+             "translation": {"x": x, "y": y, "z": z},
+             "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}
+            for parent, child, (x, y, z), (qw, qx, qy, qz) in transforms]}
+
     def write_frame_transforms(self, channel_id: int, t_ns: int, transforms) -> None:
         """Write a ``foxglove.FrameTransforms`` message at simulation time ``t_ns``.
 
         ``transforms``: iterable of ``(parent, child, translation (3,) m, rotation (4,) quaternion
         w, x, y, z)``; each transform's timestamp is the message's log time as ``{sec, nsec}``.
         """
-        sec, nsec = divmod(RUN_EPOCH_NS + t_ns, 1_000_000_000)
-        stamp = {"sec": sec, "nsec": nsec}
-        self.write(channel_id, t_ns, {"transforms": [
-            {"timestamp": stamp, "parent_frame_id": parent, "child_frame_id": child,
-             "translation": {"x": x, "y": y, "z": z},
-             "rotation": {"x": qx, "y": qy, "z": qz, "w": qw}}
-            for parent, child, (x, y, z), (qw, qx, qy, qz) in transforms]})
+        self.write(channel_id, t_ns, self.frame_transforms_message(t_ns, transforms))
 
     def _finish_chunk(self) -> None:
         """Compress the open chunk, write it with its message indexes, commit it."""
@@ -487,14 +567,16 @@ class LogWriter:
             return
         # The message index is derived from the payload itself, so it cannot disagree with it:
         # channel id -> [log_time, offset, log_time, offset, ...] (offsets within the chunk).
-        index: dict[int, list[int]] = {}
-        unpack, offset = _unpack_head, 0
-        while offset < len(raw):
-            _, length, channel_id, _, log_time, _ = unpack(raw, offset)
-            index.setdefault(channel_id, []).extend((log_time, offset))
-            offset += 9 + length
-        first = min(entries[0] for entries in index.values())
-        last = max(entries[-2] for entries in index.values())
+        chan, ltime, off = index_records(np.frombuffer(raw, dtype=np.uint8))
+        ids, first_at = np.unique(chan, return_index=True)
+        index: dict[int, np.ndarray] = {}
+        for c in ids[np.argsort(first_at)]:
+            sel = chan == c
+            pairs = np.empty(2 * int(sel.sum()), dtype="<u8")
+            pairs[0::2], pairs[1::2] = ltime[sel], off[sel]
+            index[int(c)] = pairs
+        first = int(min(entries[0] for entries in index.values()))
+        last = int(max(entries[-2] for entries in index.values()))
         compressed, compression = self._compress(raw), self._compression
         if len(compressed) >= len(raw):  # small chunks (a flush, the last one): store them as they are
             compressed, compression = raw, ""
@@ -507,7 +589,8 @@ class LogWriter:
             # MessageIndex record packed at once (mcap's MessageIndex.write costs ~2 us a message):
             # opcode, record length, channel id, byte length of the (log_time, offset) pairs, pairs.
             n = len(entries)
-            parts.append(struct.pack(f"<BQHI{n}Q", Opcode.MESSAGE_INDEX, 6 + 8 * n, channel_id, 8 * n, *entries))
+            parts.append(struct.pack("<BQHI", Opcode.MESSAGE_INDEX, 6 + 8 * n, channel_id, 8 * n)
+                         + entries.tobytes())
             index_offsets[channel_id] = position
             position += len(parts[-1])
         data = b"".join(parts)
@@ -525,6 +608,15 @@ class LogWriter:
         """Write the open chunk now, so that a crash cannot lose the messages written so far."""
         self._check_open()
         self._finish_chunk()
+
+    def detach(self) -> None:
+        """Close this process's descriptor without writing anything (after a fork, the other
+        process owns the file and closes it). The writer refuses further writes."""
+        if self._closed:
+            return
+        self._closed = True
+        self._sequence = {}
+        os.close(self._fd)
 
     # ---------------------------------------------------------------- summary
     def close(self) -> None:

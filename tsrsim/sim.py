@@ -147,14 +147,17 @@ class Simulation:
         log.write(self._ch_scene, 0, self._frames.scene_update({"sec": mcaplog.RUN_EPOCH_NS // 10**9, "nsec": 0}))
         return log
 
-    def _log_step(self, log, t_ns: int, u: np.ndarray, frames: bool, controller_state: bool = True) -> None:
+    def _controller_message(self):
+        from tsrsim.logproc import controller_message
+
+        return controller_message(self.controller)
+
+    def _log_step(self, log, t_ns: int, u: np.ndarray, frames: bool, controller_msg: dict | None) -> None:
+        """Write one control step's messages (in the writer process: from its re-derived state)."""
         self.system.log_step(log, t_ns, u)
-        if self._ch_ctrl is not None and controller_state:
-            st = self.controller.state()
-            keys = getattr(self.controller, "log_keys", None)
-            msg = {k: st[k] for k in keys} if keys else st
-            msg["t"] = t_ns * 1e-9
-            log.write(self._ch_ctrl, t_ns, msg)
+        if self._ch_ctrl is not None and controller_msg is not None:
+            controller_msg["t"] = t_ns * 1e-9
+            log.write(self._ch_ctrl, t_ns, controller_msg)
         if frames:
             log.write_frame_transforms(self._ch_tf, t_ns, self._frames.transforms())
 
@@ -177,7 +180,7 @@ class Simulation:
         return names if names is not None else [f"x{i}" for i in range(self.system.state_vector().size)]
 
     def run(self, log_path: str | Path | None = None, *, duration: float | None = None,
-            progress=None, record_states: bool = False) -> RunResult:
+            progress=None, record_states: bool = False, writer: str = "auto") -> RunResult:
         """Run from the initial state; log to ``log_path`` (MCAP) if given.
 
         Args:
@@ -185,12 +188,19 @@ class Simulation:
           duration: simulated time, s (default: the scenario's).
           progress: ``progress(t, duration)`` called about 100 times, or None.
           record_states: keep ``system.state_vector()`` of every control step in the result.
+          writer: ``"process"`` (a forked writer process encodes the log, see
+            :mod:`tsrsim.logproc`), ``"inline"`` (this process), or ``"auto"`` (process where
+            ``fork`` exists). Both write the same bytes.
 
         Raises nothing for divergence or interruption: the result's ``status`` says, and the
         log is finalised up to that point. (The CLI turns them into exit codes.)
         """
-        from tsrsim import mcaplog
+        from tsrsim import logproc, mcaplog
 
+        if writer not in ("auto", "process", "inline"):
+            raise ValueError(f"writer: expected 'auto', 'process' or 'inline', got {writer!r}")
+        if writer == "auto":
+            writer = "process" if logproc.fork_available() else "inline"
         sc = self.scenario
         duration = sc.duration_s if duration is None else float(duration)
         n_steps = int(np.floor(duration / sc.control.period_s + 1e-9))
@@ -221,34 +231,52 @@ class Simulation:
                 if log_path is not None:
                     log_path = Path(log_path)
                     log_path.parent.mkdir(parents=True, exist_ok=True)
-                    log = self._open_log(log_path)
+                    opened = self._open_log(log_path)
+                    log = (logproc.ProcessLog(self, opened) if writer == "process"
+                           else logproc.InlineLog(self, opened))
                 dt_ns = int(round(sc.control.period_s * 1e9))
+                # The forward pass after the physics steps serves the measurement and the inline
+                # log; a system may say its measurement needs none (the writer process derives
+                # what it logs from the state itself).
+                prepare = getattr(system, "prepare_measurement", None)
+                forward = (prepare is None or prepare(controller)
+                           or isinstance(log, logproc.InlineLog))
                 meas = system.measure(0.0)
+                # Hot loop: names bound once (a few microseconds a step matter here).
+                period, measure, apply, control = sc.control.period_s, system.measure, system.apply, controller.step
+                log_step = log.step if log is not None else None
+                frames_flag = logproc.FLAG_FRAMES
+                mj_step, mj_forward = mujoco.mj_step, mujoco.mj_forward
+                native_step = getattr(system, "step", None) is None
                 for k in range(n_steps):
-                    t = k * sc.control.period_s
+                    t = k * period
                     if before is not None:
                         before(t)
-                    u = system.apply(controller.step(t, meas))
+                    u = apply(control(t, meas))
                     if record_applied is not None:
                         record_applied(u)  # the saturated command is what acted
-                    if log is not None:
-                        self._log_step(log, k * dt_ns, u, k % frame_every == 0)
+                    if log_step is not None:
+                        log_step(k * dt_ns, u, frames_flag if k % frame_every == 0 else 0)
                     if states is not None:
                         states.append(system.state_vector())
-                    step(substeps)
-                    mujoco.mj_forward(m, d)
-                    t_new = (k + 1) * sc.control.period_s
-                    self._check(t_new)
-                    meas = system.measure(t_new)
+                    if native_step:
+                        mj_step(m, d, substeps)
+                    else:
+                        step(substeps)
+                    if forward:
+                        mj_forward(m, d)
+                    t_new = (k + 1) * period
+                    if d.time < t_new - 1e-9:  # MuJoCo reset the data: diverged (see _check)
+                        self._check(t_new)
+                    meas = measure(t_new)
                     if progress is not None and k % progress_every == 0:
                         progress(t_new, duration)
                 k = n_steps
                 # The final state, with the last command shown as held.
                 if log is not None:
                     # The controller has not seen this state: no controller message for it.
-                    self._log_step(log, n_steps * dt_ns, u, True, controller_state=False)
-                    if hasattr(system, "log_final"):
-                        system.log_final(log, n_steps * dt_ns)
+                    log.step(n_steps * dt_ns, u, logproc.FLAG_FRAMES | logproc.FLAG_NO_CONTROLLER
+                             | logproc.FLAG_FINAL)
                 if states is not None:
                     states.append(system.state_vector())
                 for i, w in enumerate(d.warning):

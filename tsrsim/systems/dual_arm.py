@@ -24,6 +24,7 @@ import dataclasses
 import math
 
 import mujoco
+import numba
 import numpy as np
 
 from controllers.base import JointMeasurement
@@ -49,6 +50,36 @@ def _as_slice(idx: np.ndarray):
     if idx.size and np.array_equal(idx, np.arange(idx[0], idx[0] + idx.size)):
         return slice(int(idx[0]), int(idx[0]) + idx.size)
     return idx
+
+
+_NO_ACCELERATION = np.full(len(COORD_NAMES), np.nan)
+_NO_ACCELERATION.flags.writeable = False  # shared by every measurement without accelerations
+
+
+@numba.njit(cache=True)
+def _row_kernel(out, t, u, qpos, qvel, linvel, angmom, cvel, com, kinetic, mass, theta0, index):
+    """Fill a log row (DualArmSystem.log_row_values): t, q, qd | t, u | P, L, L_z, kinetic
+    energy, target rate, base attitude error, com, t."""
+    nj = (index.size - 3) // 2
+    out[0] = t
+    for i in range(nj):
+        out[1 + i] = qpos[index[i]]
+        out[1 + nj + i] = qvel[index[nj + i]]
+    i = 1 + 2 * nj
+    out[i] = t
+    for j in range(u.size):
+        out[i + 1 + j] = u[j]
+    i += 1 + u.size
+    theta, b, target = index[2 * nj], index[2 * nj + 1], index[2 * nj + 2]
+    for j in range(3):
+        out[i + j] = mass * linvel[b, j]
+        out[i + 3 + j] = angmom[b, j]
+        out[i + 10 + j] = com[b, j]
+    out[i + 6] = angmom[b, 2]
+    out[i + 7] = kinetic
+    out[i + 8] = cvel[target, 2]
+    out[i + 9] = qpos[theta] - theta0
+    out[i + 13] = t
 
 
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
@@ -89,6 +120,7 @@ class DualArmSystem:
             self.model_xml = None
         self.model = model
         self.data = mujoco.MjData(model)
+        self._measure_qacc = True  # until prepare_measurement() says otherwise
         m = model
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ALL_JOINTS]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
@@ -114,6 +146,10 @@ class DualArmSystem:
         self._Mq = np.zeros(m.nv)
         self._theta_adr = int(self._qadr[2])
         self.theta0 = 0.0
+        # Indices the log-row kernel reads: qpos / qvel addresses of the named joints, theta's
+        # qpos address, the base and target body ids.
+        self._row_index = np.concatenate([self._qadr, self._dadr, [self._theta_adr, self.base_id,
+                                                                  self.target_id]]).astype(np.int64)
 
     # ------------------------------------------------------------------ state
     def initial_qpos_qvel(self) -> tuple[np.ndarray, np.ndarray]:
@@ -172,7 +208,8 @@ class DualArmSystem:
         d = self.data
         return JointMeasurement(
             t=t, q=d.qpos[self._q_idx].copy(), qd=d.qvel[self._v_idx].copy(),
-            qdd=d.qacc[self._v_idx].copy(), names=COORD_NAMES,
+            qdd=d.qacc[self._v_idx].copy() if self._measure_qacc else _NO_ACCELERATION,
+            names=COORD_NAMES,
         )
 
     def apply(self, command: np.ndarray) -> np.ndarray:
@@ -223,6 +260,47 @@ class DualArmSystem:
         diag = self.diagnostics()
         diag["t"] = t
         log.write(self._ch_diag, t_ns, diag)
+
+    def log_row_template(self) -> list:
+        """The messages of :meth:`log_step` as skeletons (tsrsim.rowenc): the writer process
+        encodes blocks of rows with them; :meth:`log_row_values` gives a row's numbers."""
+        from tsrsim.rowenc import NUM
+
+        return [
+            (self._ch_state, {"t": NUM, "q": {n: NUM for n in ALL_JOINTS}, "qd": {n: NUM for n in ALL_JOINTS}}),
+            (self._ch_cmd, {"t": NUM, "u": {n: NUM for n in ACTUATOR_NAMES}}),
+            (self._ch_diag, {"P": [NUM] * 3, "L": [NUM] * 3, "L_z": NUM, "kinetic_energy": NUM,
+                             "target_rate": NUM, "base_attitude_error": NUM, "com": [NUM] * 3, "t": NUM}),
+        ]
+
+    def log_row_values(self, t: float, command: np.ndarray, out: np.ndarray) -> None:
+        """The numbers of :meth:`log_step`'s messages, in the order of :meth:`log_row_template`:
+        the same floats :meth:`diagnostics` computes (kinematics, ``cvel`` and ``qM`` must be
+        current: :meth:`log_forward`)."""
+        m, d = self.model, self.data
+        mujoco.mj_subtreeVel(m, d)
+        mujoco.mj_mulM(m, d, self._Mq, d.qvel)
+        _row_kernel(out, t, command, d.qpos, d.qvel, d.subtree_linvel, d.subtree_angmom, d.cvel,
+                    d.subtree_com, 0.5 * float(d.qvel @ self._Mq), self.total_mass, self.theta0,
+                    self._row_index)
+
+    def log_forward(self) -> None:
+        """What :meth:`log_row_values` and the frame transforms need of a forward pass, from
+        (qpos, qvel): kinematics, CoM quantities, the mass matrix, body velocities."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_crb(m, d)
+        mujoco.mj_comVel(m, d)
+
+    def prepare_measurement(self, controller) -> bool:
+        """Whether the loop must run a forward pass after the physics steps for this system to
+        measure for ``controller``: only for the simulator's exact accelerations (qacc at the
+        new state); joint positions and velocities are the state itself. Without it the
+        measured ``qdd`` is NaN (never a stale value)."""
+        gains = getattr(controller, "gains", None)
+        self._measure_qacc = getattr(gains, "acceleration", None) == "exact"
+        return self._measure_qacc
 
     def state_vector(self) -> np.ndarray:
         """(qpos, qvel) of the named joints, for divergence checks and replay."""

@@ -272,6 +272,27 @@ class TSRSystem:
             "penetration_m": dict(zip(PLACE_NAMES, np.asarray(rep.penetration).tolist())),
         })
 
+    def log_extra(self) -> np.ndarray:
+        """What :meth:`log_step` shows beyond the MuJoCo state, as floats (for the writer
+        process, tsrsim.logproc): the unwrapped target yaw and the last contact report's
+        wrenches, active flags and penetrations (7 places)."""
+        rep = self._report if self._report is not None else self.contact.report(self.model, self.data)
+        return np.concatenate([[self._psi_t_unwrapped], np.ravel(rep.wrench_O),
+                               np.asarray(rep.active, dtype=float), np.ravel(rep.penetration)])
+
+    def set_log_extra(self, v: np.ndarray) -> None:
+        """The writer process's side of :meth:`log_extra` (the state itself is already set)."""
+        n = len(PLACE_NAMES)
+        self._psi_t_unwrapped = float(v[0])
+        wrench = v[1:1 + 3 * n].reshape(n, 3).copy()
+        active = v[1 + 3 * n:1 + 4 * n] != 0.0
+        zeros = np.zeros((n, 3))
+        self._report = contact_models.ContactReport(
+            names=PLACE_NAMES, active=active, penetration=v[1 + 4 * n:1 + 5 * n].copy(),
+            force_O=zeros, point_O=zeros, wrench_O=wrench, reference_point_O=np.zeros(3),
+            n_contacts=active.astype(int))
+        self._coords = None  # recomputed from the state by log_step
+
     def log_final(self, log, t_ns: int) -> None:
         ok, detail = self.capture_outcome()
         log.write(self._ch_capture, t_ns, {"t": t_ns * 1e-9, "captured": ok, "detail": detail})

@@ -1,0 +1,373 @@
+"""Where a run's log is written: in the simulation's process, or in a forked writer process.
+
+Encoding a control step's messages (JSON, MCAP records, chunk compression) costs more than
+the physics step of the dual-arm robot. With ``writer="process"`` the simulation hands each
+control step to a forked child as one flat float64 record (the MuJoCo state, the command,
+the controller's logged state, what the system logs beyond the state), a few microseconds on
+the simulation's core; the child re-derives everything a message shows from that record with
+its own forward pass and writes the same messages, in the same order, with the same bytes as
+the in-process writer (``writer="inline"``). ``tests/test_logproc.py`` checks that the two
+files are identical.
+
+The record, per control step::
+
+    [t_ns, flags, time, qpos (nq), qvel (nv), act (na), ctrl (nu), command (n_u),
+     controller state (flattened, in the controller's log order), system extra]
+
+Records go to the child in blocks over a pipe (back-pressure: the simulation waits when the
+child is behind, so memory stays bounded). The child ignores SIGINT and SIGTERM: the
+simulation handles them, sends what it holds and waits for the child to close the file, so
+an interrupted run's log is complete up to the last control step. If the simulation dies
+(``kill -9``), the child reads the records already sent, then end-of-file, and closes the
+log properly: only the records of the last unsent block (at most ``block_rows`` control
+steps) are lost.
+
+The child is forked (no re-import, no pickling); where ``fork`` is unavailable the writer is
+inline.
+"""
+from __future__ import annotations
+
+import multiprocessing
+import os
+import signal
+import sys
+from typing import Any
+
+import mujoco
+import numpy as np
+
+FLAG_FRAMES = 1        # write the frame transforms of this step
+FLAG_NO_CONTROLLER = 2  # no controller message (the final state: the controller did not see it)
+FLAG_FINAL = 4          # the run's last record: then the system's log_final
+
+_BLOCK_ROWS = 128
+
+
+def fork_available() -> bool:
+    return "fork" in multiprocessing.get_all_start_methods()
+
+
+def controller_message(controller) -> dict[str, Any] | None:
+    """The controller's logged state (its ``log_keys``, or everything), or None if it has none."""
+    st = controller.state()
+    if not st:
+        return None
+    keys = getattr(controller, "log_keys", None)
+    return {k: st[k] for k in keys} if keys else dict(st)
+
+
+class _Layout:
+    """Flattening of a controller message into floats and back (shapes, dtypes, Python floats)."""
+
+    def __init__(self, message: dict[str, Any] | None):
+        self.fields: list[tuple[str, tuple[int, ...], str, int]] = []  # key, shape, kind, size
+        if message:
+            for k, v in message.items():
+                if isinstance(v, (bool, np.bool_)):
+                    kind, shape = "bool", ()
+                elif isinstance(v, (int, np.integer)) and not isinstance(v, bool):
+                    kind, shape = "int", ()
+                elif isinstance(v, float):  # includes np.float64
+                    kind, shape = "float", ()
+                else:
+                    a = np.asarray(v)
+                    if a.dtype.kind not in "fbiu":
+                        raise TypeError(f"controller state {k!r}: a {a.dtype} array cannot be logged "
+                                        "by the writer process (numbers only)")
+                    kind, shape = f"array:{a.dtype.str}", a.shape
+                self.fields.append((k, shape, kind, int(np.prod(shape, dtype=int))))
+        self.size = sum(f[3] for f in self.fields)
+
+    def flatten(self, message: dict[str, Any], out: np.ndarray) -> None:
+        i = 0
+        for k, _, kind, n in self.fields:
+            if kind.startswith("array"):
+                out[i:i + n] = np.ravel(message[k])
+            else:
+                out[i] = message[k]
+            i += n
+
+    def unflatten(self, v: np.ndarray) -> dict[str, Any]:
+        msg, i = {}, 0
+        for k, shape, kind, n in self.fields:
+            if kind == "float":
+                msg[k] = float(v[i])
+            elif kind == "int":
+                msg[k] = int(v[i])
+            elif kind == "bool":
+                msg[k] = bool(v[i])
+            else:
+                msg[k] = v[i:i + n].astype(np.dtype(kind[6:])).reshape(shape)
+            i += n
+        return msg
+
+
+class InlineLog:
+    """The simulation's own process writes every message (the reference behaviour)."""
+
+    def __init__(self, sim, log):
+        self.sim, self.log = sim, log
+
+    def step(self, t_ns: int, u: np.ndarray, flags: int) -> None:
+        sim = self.sim
+        msg = None if flags & FLAG_NO_CONTROLLER else sim._controller_message()
+        sim._log_step(self.log, t_ns, u, bool(flags & FLAG_FRAMES), msg)
+        if flags & FLAG_FINAL and hasattr(sim.system, "log_final"):
+            sim.system.log_final(self.log, t_ns)
+
+    def close(self) -> None:
+        self.log.close()
+
+
+class ProcessLog:
+    """Hands the records to a forked writer process (see the module docstring).
+
+    ``log`` is the opened :class:`tsrsim.mcaplog.LogWriter` (header, metadata, attachments and
+    channels already written, so a bad path fails here, in the simulation's process); after
+    the fork the child owns it and this process only closes its copy of the descriptor.
+    """
+
+    def __init__(self, sim, log, block_rows: int = _BLOCK_ROWS):
+        m, d = sim.model, sim.data
+        self.sim, self.data = sim, d
+        self.path = log.path
+        first = sim._controller_message()
+        self.layout = _Layout(first)
+        extra = sim.system.log_extra() if hasattr(sim.system, "log_extra") else np.zeros(0)
+        n_u = len(sim.system.actuator_names)
+        sizes = [("t_ns", 1), ("flags", 1), ("time", 1), ("qpos", m.nq), ("qvel", m.nv),
+                 ("act", m.na), ("ctrl", m.nu), ("u", n_u), ("controller", self.layout.size),
+                 ("extra", np.size(extra))]
+        self.slices, i = {}, 0
+        for name, n in sizes:
+            self.slices[name] = slice(i, i + n)
+            i += n
+        self.width = i
+        sl = self.slices
+        self._fast = (sl["qpos"], sl["qvel"], sl["act"] if m.na else None, sl["ctrl"], sl["u"],
+                      sl["controller"] if self.layout.size else None,
+                      sl["extra"] if np.size(extra) else None,
+                      d, d.qpos, d.qvel, d.act, d.ctrl)  # MjData's arrays are fixed views
+        self.block = np.zeros((block_rows, self.width))
+        self.rows = 0
+        self._error: str | None = None
+        ctx = multiprocessing.get_context("fork")
+        reader, self._conn = ctx.Pipe(duplex=False)
+        status_reader, status_writer = ctx.Pipe(duplex=False)
+        # Nothing of the writer is buffered in this process (LogWriter writes with pwrite).
+        self._proc = ctx.Process(target=_child_main, name="tsrsim-log-writer", daemon=False,
+                                 args=(sim, log, self, reader, self._conn, status_writer, status_reader))
+        self._proc.start()
+        reader.close()
+        status_writer.close()
+        self._status = status_reader
+        log.detach()  # this process's copy of the file descriptor; the child writes
+
+    # ------------------------------------------------------------ simulation side
+    def step(self, t_ns: int, u: np.ndarray, flags: int) -> None:
+        sq, sv, sa, sc, su, sk, se, time_of, qpos, qvel, act, ctrl = self._fast
+        r = self.block[self.rows]
+        r[0] = t_ns
+        r[1] = flags
+        r[2] = time_of.time
+        r[sq] = qpos
+        r[sv] = qvel
+        if sa is not None:
+            r[sa] = act
+        r[sc] = ctrl
+        r[su] = u
+        if sk is not None and not flags & FLAG_NO_CONTROLLER:
+            self.layout.flatten(self.sim._controller_message(), r[sk])
+        if se is not None:
+            r[se] = self.sim.system.log_extra()
+        self.rows += 1
+        if self.rows == len(self.block):
+            self._send()
+
+    def _send(self) -> None:
+        if not self.rows or self._conn is None:
+            self.rows = 0
+            return
+        data = self.block[:self.rows].tobytes()
+        self.rows = 0
+        # A signal between two partial writes of one message would corrupt the stream.
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            self._conn.send_bytes(data)
+        except (BrokenPipeError, OSError):
+            self._conn = None
+            self._error = self._child_error() or "the log writer process stopped"
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if self._error is not None:
+            raise OSError(f"{self.path}: {self._error}")
+
+    def _child_error(self) -> str | None:
+        self._proc.join(timeout=5.0)
+        try:
+            if self._status.poll(0):
+                kind, text = self._status.recv()
+                return text if kind == "error" else None
+        except (EOFError, OSError):
+            pass
+        return None if self._proc.exitcode == 0 else f"log writer exited with code {self._proc.exitcode}"
+
+    def close(self) -> None:
+        """Send what is held, let the child close the file, wait for it. Idempotent."""
+        if self._conn is None and self._proc is None:
+            return
+        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+        try:
+            try:
+                self._send()
+            except OSError:
+                pass
+            if self._conn is not None:
+                self._conn.close()  # end-of-file: the child writes the summary and exits
+                self._conn = None
+            self._proc.join()
+            error = None
+            try:
+                if self._status.poll(0):
+                    kind, text = self._status.recv()
+                    error = text if kind == "error" else None
+            except (EOFError, OSError):
+                pass
+            if error is None and self._proc.exitcode != 0:
+                error = f"log writer exited with code {self._proc.exitcode}"
+            self._proc = None
+            self._status.close()
+        finally:
+            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        if error is not None:
+            raise OSError(f"{self.path}: {error}")
+
+
+# ------------------------------------------------------------------ child side
+def _child_main(sim, log, plan: ProcessLog, reader, writer_end, status, status_reader) -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    writer_end.close()  # or end-of-file would never come
+    status_reader.close()
+    mujoco.set_mjcb_passive(None)  # the child only re-derives kinematics: no force callbacks
+    mujoco.set_mjcb_control(None)
+    code = 0
+    try:
+        _child_loop(sim, log, plan, reader)
+        status.send(("ok", ""))
+    except BaseException as exc:  # noqa: BLE001 - reported to the parent as one line
+        code = 1
+        try:
+            status.send(("error", f"log writer failed: {type(exc).__name__}: {exc}"))
+        except OSError:
+            pass
+    finally:
+        try:
+            log.close()
+        except BaseException:  # noqa: BLE001
+            code = 1
+        sys.stdout.flush()
+        sys.stderr.flush()
+        os._exit(code)
+
+
+def _controller_skeleton(layout: _Layout):
+    """The controller message as a rowenc skeleton, or None if a field is not a float array."""
+    from tsrsim.rowenc import NUM
+
+    skel = {}
+    for k, shape, kind, _ in layout.fields:
+        if kind == "float":
+            skel[k] = NUM
+        elif kind == "array:<f8" and len(shape) <= 2:
+            skel[k] = [NUM] * shape[0] if len(shape) == 1 else [[NUM] * shape[1] for _ in range(shape[0])]
+        else:
+            return None
+    skel["t"] = NUM
+    return skel
+
+
+class _Rows:
+    """The writer's block path: rows of numbers encoded by one RowTemplate (tsrsim.rowenc)."""
+
+    def __init__(self, sim, system, layout: _Layout, block: int = _BLOCK_ROWS):
+        from tsrsim.rowenc import RowTemplate
+
+        messages = list(system.log_row_template())
+        self.n_system = RowTemplate(messages).n_numbers
+        self.with_controller = sim._ch_ctrl is not None and layout.size > 0
+        if self.with_controller:
+            messages.append((sim._ch_ctrl, _controller_skeleton(layout)))
+        self.template = RowTemplate(messages)
+        self.values = np.zeros((block, self.template.n_numbers))
+        self.t_ns = np.zeros(block, dtype=np.int64)
+        self.n = 0
+        self.inserts: list = []
+
+    def flush(self, log) -> None:
+        if self.n:
+            log.write_rows(self.template, self.t_ns[:self.n], self.values[:self.n], self.inserts)
+            self.n = 0
+            self.inserts = []
+
+
+def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
+    m, d, system = sim.model, sim.data, sim.system
+    s, layout, width = plan.slices, plan.layout, plan.width
+    has_extra = s["extra"].stop > s["extra"].start
+    has_act = s["act"].stop > s["act"].start
+    final = getattr(system, "log_final", None)
+    qpos, qvel, act, ctrl = d.qpos, d.qvel, d.act, d.ctrl
+    full_forward = lambda m, d: mujoco.mj_forward(m, d)  # noqa: E731
+    forward = full_forward
+    sq, sv, sa, sc = s["qpos"], s["qvel"], s["act"], s["ctrl"]
+    rows_path = None
+    if hasattr(system, "log_row_template") and (sim._ch_ctrl is None or _controller_skeleton(layout) is not None):
+        rows_path = _Rows(sim, system, layout)
+        if hasattr(system, "log_forward"):
+            forward = lambda m, d: system.log_forward()  # noqa: E731
+    while True:
+        try:
+            buf = reader.recv_bytes()
+        except EOFError:
+            break
+        rows = np.frombuffer(buf, dtype=np.float64).reshape(-1, width)
+        for r in rows:
+            t_ns, flags = int(r[0]), int(r[1])
+            d.time = r[2]
+            qpos[:] = r[sq]
+            qvel[:] = r[sv]
+            if has_act:
+                act[:] = r[sa]
+            ctrl[:] = r[sc]
+            forward(m, d)
+            if has_extra:
+                system.set_log_extra(r[s["extra"]])
+            frames = bool(flags & FLAG_FRAMES)
+            if rows_path is not None and not flags & (FLAG_NO_CONTROLLER | FLAG_FINAL):
+                rp = rows_path
+                if frames:  # written just before this row's messages
+                    rp.inserts.append((rp.n, sim._ch_tf, log.frame_transforms_message(t_ns, sim._frames.transforms())))
+                v = rp.values[rp.n]
+                t = t_ns * 1e-9
+                system.log_row_values(t, r[s["u"]], v)
+                if rp.with_controller:
+                    v[rp.n_system:-1] = r[s["controller"]]
+                    v[-1] = t
+                rp.t_ns[rp.n] = t_ns
+                rp.n += 1
+                if rp.n == len(rp.values):
+                    rp.flush(log)
+                continue
+            if rows_path is not None:
+                rows_path.flush(log)
+                if forward is not full_forward:
+                    full_forward(m, d)  # the per-message path may read anything
+            msg = None
+            if layout.size and not flags & FLAG_NO_CONTROLLER:
+                msg = layout.unflatten(r[s["controller"]])
+            sim._log_step(log, t_ns, r[s["u"]].copy(), frames, msg)
+            if flags & FLAG_FINAL and final is not None:
+                final(log, t_ns)
+    if rows_path is not None:
+        rows_path.flush(log)
