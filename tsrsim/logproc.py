@@ -150,6 +150,9 @@ class ProcessLog:
                       d, d.qpos, d.qvel, d.act, d.ctrl)  # MjData's arrays are fixed views
         self.block = np.zeros((block_rows, self.width))
         self.rows = 0
+        if hasattr(sim.system, "log_rows"):  # load the block kernel here: forked children share it
+            sim.system.log_rows(self.block[:0], (0, 0, 0, 0), np.zeros((0, 1)), np.zeros(0, dtype=np.int64),
+                                np.zeros(0, dtype=np.int64))
         self._error: str | None = None
         ctx = multiprocessing.get_context("fork")
         reader, self._conn = ctx.Pipe(duplex=False)
@@ -287,10 +290,11 @@ def _controller_skeleton(layout: _Layout):
     return skel
 
 
-class _Rows:
-    """The writer's block path: rows of numbers encoded by one RowTemplate (tsrsim.rowenc)."""
+class _Blocks:
+    """The writer's block path: a system with ``log_row_template`` and ``log_rows`` derives the
+    numbers of a whole block of records in one kernel; one RowTemplate encodes them."""
 
-    def __init__(self, sim, system, layout: _Layout, block: int = _BLOCK_ROWS):
+    def __init__(self, sim, system, layout: _Layout):
         from tsrsim.rowenc import RowTemplate
 
         messages = list(system.log_row_template())
@@ -299,16 +303,26 @@ class _Rows:
         if self.with_controller:
             messages.append((sim._ch_ctrl, _controller_skeleton(layout)))
         self.template = RowTemplate(messages)
-        self.values = np.zeros((block, self.template.n_numbers))
-        self.t_ns = np.zeros(block, dtype=np.int64)
-        self.n = 0
-        self.inserts: list = []
+        self.frame_bodies = np.asarray(sim._frames.ids, dtype=np.int64)
+        self.frame_names = list(sim._frames.names)
 
-    def flush(self, log) -> None:
-        if self.n:
-            log.write_rows(self.template, self.t_ns[:self.n], self.values[:self.n], self.inserts)
-            self.n = 0
-            self.inserts = []
+    def write(self, sim, log, plan: ProcessLog, rows: np.ndarray) -> None:
+        s = plan.slices
+        n = rows.shape[0]
+        values = np.empty((n, self.template.n_numbers))
+        frame_rows = np.flatnonzero(rows[:, 1].astype(np.int64) & FLAG_FRAMES)
+        cols = (s["qpos"].start, s["qvel"].start, s["u"].start, s["u"].stop - s["u"].start)
+        fpos, fquat = sim.system.log_rows(rows, cols, values, frame_rows, self.frame_bodies)
+        t_ns = rows[:, 0].astype(np.int64)
+        if self.with_controller:
+            values[:, self.n_system:-1] = rows[:, s["controller"]]
+            values[:, -1] = rows[:, 0] * 1e-9
+        inserts = []
+        for k, r in enumerate(frame_rows.tolist()):
+            transforms = [("world", name, p, q) for name, p, q in
+                          zip(self.frame_names, fpos[k].tolist(), fquat[k].tolist())]
+            inserts.append((r, sim._ch_tf, log.frame_transforms_message(int(t_ns[r]), transforms)))
+        log.write_rows(self.template, t_ns, values, inserts)
 
 
 def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
@@ -317,57 +331,43 @@ def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
     has_extra = s["extra"].stop > s["extra"].start
     has_act = s["act"].stop > s["act"].start
     final = getattr(system, "log_final", None)
-    qpos, qvel, act, ctrl = d.qpos, d.qvel, d.act, d.ctrl
-    full_forward = lambda m, d: mujoco.mj_forward(m, d)  # noqa: E731
-    forward = full_forward
-    sq, sv, sa, sc = s["qpos"], s["qvel"], s["act"], s["ctrl"]
-    rows_path = None
-    if hasattr(system, "log_row_template") and (sim._ch_ctrl is None or _controller_skeleton(layout) is not None):
-        rows_path = _Rows(sim, system, layout)
-        if hasattr(system, "log_forward"):
-            forward = lambda m, d: system.log_forward()  # noqa: E731
+    blocks = None
+    if (hasattr(system, "log_rows") and hasattr(system, "log_row_template")
+            and (sim._ch_ctrl is None or _controller_skeleton(layout) is not None)):
+        blocks = _Blocks(sim, system, layout)
     while True:
         try:
             buf = reader.recv_bytes()
         except EOFError:
             break
         rows = np.frombuffer(buf, dtype=np.float64).reshape(-1, width)
-        for r in rows:
+        # The block path takes runs of ordinary rows; the last row (no controller message, then
+        # log_final) goes through the per-message path.
+        special = (rows[:, 1].astype(np.int64) & (FLAG_NO_CONTROLLER | FLAG_FINAL)) != 0
+        i = 0
+        while i < len(rows):
+            if blocks is not None and not special[i]:
+                j = i + 1
+                while j < len(rows) and not special[j]:
+                    j += 1
+                blocks.write(sim, log, plan, rows[i:j])
+                i = j
+                continue
+            r = rows[i]
+            i += 1
             t_ns, flags = int(r[0]), int(r[1])
             d.time = r[2]
-            qpos[:] = r[sq]
-            qvel[:] = r[sv]
+            d.qpos[:] = r[s["qpos"]]
+            d.qvel[:] = r[s["qvel"]]
             if has_act:
-                act[:] = r[sa]
-            ctrl[:] = r[sc]
-            forward(m, d)
+                d.act[:] = r[s["act"]]
+            d.ctrl[:] = r[s["ctrl"]]
+            mujoco.mj_forward(m, d)
             if has_extra:
                 system.set_log_extra(r[s["extra"]])
-            frames = bool(flags & FLAG_FRAMES)
-            if rows_path is not None and not flags & (FLAG_NO_CONTROLLER | FLAG_FINAL):
-                rp = rows_path
-                if frames:  # written just before this row's messages
-                    rp.inserts.append((rp.n, sim._ch_tf, log.frame_transforms_message(t_ns, sim._frames.transforms())))
-                v = rp.values[rp.n]
-                t = t_ns * 1e-9
-                system.log_row_values(t, r[s["u"]], v)
-                if rp.with_controller:
-                    v[rp.n_system:-1] = r[s["controller"]]
-                    v[-1] = t
-                rp.t_ns[rp.n] = t_ns
-                rp.n += 1
-                if rp.n == len(rp.values):
-                    rp.flush(log)
-                continue
-            if rows_path is not None:
-                rows_path.flush(log)
-                if forward is not full_forward:
-                    full_forward(m, d)  # the per-message path may read anything
             msg = None
             if layout.size and not flags & FLAG_NO_CONTROLLER:
                 msg = layout.unflatten(r[s["controller"]])
-            sim._log_step(log, t_ns, r[s["u"]].copy(), frames, msg)
+            sim._log_step(log, t_ns, r[s["u"]].copy(), bool(flags & FLAG_FRAMES), msg)
             if flags & FLAG_FINAL and final is not None:
                 final(log, t_ns)
-    if rows_path is not None:
-        rows_path.flush(log)

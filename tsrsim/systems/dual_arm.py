@@ -20,12 +20,18 @@ Controlled coordinates q = (base_theta, a1, a2, a3, b1, b2, b3).
 """
 from __future__ import annotations
 
+import ctypes
 import dataclasses
+import glob
 import math
+import os
 
 import mujoco
 import numba
 import numpy as np
+from llvmlite import ir
+from numba.core import types
+from numba.extending import intrinsic
 
 from controllers.base import JointMeasurement
 from tsrsim.paths import models_dir
@@ -52,13 +58,47 @@ def _as_slice(idx: np.ndarray):
     return idx
 
 
+@numba.njit(cache=True)
+def _dot(a, b):
+    """Sum of a_i b_i in index order (one summation order for every log path; BLAS may differ)."""
+    s = 0.0
+    for i in range(a.size):
+        s += a[i] * b[i]
+    return s
+
+
+# MuJoCo's C functions for the writer's block kernel: their addresses are passed to the
+# kernel as integers and called through an intrinsic (ctypes globals would keep numba from
+# caching the kernel: a 1.3 s compile in every process).
+_LIB = ctypes.CDLL(next(iter(sorted(glob.glob(os.path.join(os.path.dirname(mujoco.__file__), "libmujoco.so*")))), None)
+       or "libmujoco.so")
+_MJ_FUNCS = np.array([ctypes.cast(getattr(_LIB, name), ctypes.c_void_p).value for name in (
+    "mj_kinematics", "mj_comPos", "mj_crb", "mj_comVel", "mj_subtreeVel", "mj_mulM")], dtype=np.int64)
+
+
+@intrinsic
+def _c_call(typingctx, fn, a, b, c, d):
+    """Call the C function at address ``fn`` with up to four pointer arguments (as integers;
+    a two-argument function ignores c and d: the x86-64 / AArch64 C ABIs allow it)."""
+    sig = types.void(fn, a, b, c, d)
+
+    def codegen(context, builder, signature, args):
+        ptr = ir.IntType(8).as_pointer()
+        fnty = ir.FunctionType(ir.VoidType(), [ptr] * 4)
+        f = builder.inttoptr(args[0], fnty.as_pointer())
+        builder.call(f, [builder.inttoptr(x, ptr) for x in args[1:]])
+        return context.get_dummy_value()
+
+    return sig, codegen
+
+
 _NO_ACCELERATION = np.full(len(COORD_NAMES), np.nan)
 _NO_ACCELERATION.flags.writeable = False  # shared by every measurement without accelerations
 
 
 @numba.njit(cache=True)
 def _row_kernel(out, t, u, qpos, qvel, linvel, angmom, cvel, com, kinetic, mass, theta0, index):
-    """Fill a log row (DualArmSystem.log_row_values): t, q, qd | t, u | P, L, L_z, kinetic
+    """Fill a log row (DualArmSystem.log_rows): t, q, qd | t, u | P, L, L_z, kinetic
     energy, target rate, base attitude error, com, t."""
     nj = (index.size - 3) // 2
     out[0] = t
@@ -80,6 +120,36 @@ def _row_kernel(out, t, u, qpos, qvel, linvel, angmom, cvel, com, kinetic, mass,
     out[i + 8] = cvel[target, 2]
     out[i + 9] = qpos[theta] - theta0
     out[i + 13] = t
+
+
+@numba.njit(cache=True)
+def _rows_kernel(funcs, m_ptr, d_ptr, rows, cols, qpos, qvel, xpos, xquat, linvel, angmom, cvel, com, mq,
+                 mass, theta0, index, frame_bodies, out, frame_rows, fpos, fquat):
+    """The writer process's work for a block of rows (DualArmSystem.log_rows): per row, the
+    state into MjData, MuJoCo's kinematics / CoM / mass matrix / velocities / subtree
+    velocities through its C API, the row's numbers (_row_kernel), and the body poses of the
+    frame rows."""
+    q0, v0, u0, nu = cols[0], cols[1], cols[2], cols[3]
+    nq, nv = qpos.size, qvel.size
+    f = 0
+    for r in range(rows.shape[0]):
+        for i in range(nq):
+            qpos[i] = rows[r, q0 + i]
+        for i in range(nv):
+            qvel[i] = rows[r, v0 + i]
+        for j in range(5):  # kinematics, comPos, crb, comVel, subtreeVel
+            _c_call(funcs[j], m_ptr, d_ptr, 0, 0)
+        _c_call(funcs[5], m_ptr, d_ptr, mq.ctypes.data, qvel.ctypes.data)  # mj_mulM
+        t = rows[r, 0] * 1e-9
+        _row_kernel(out[r], t, rows[r, u0:u0 + nu], qpos, qvel, linvel, angmom, cvel, com,
+                    0.5 * _dot(qvel, mq), mass, theta0, index)
+        if f < frame_rows.size and frame_rows[f] == r:
+            for k in range(frame_bodies.size):
+                for j in range(3):
+                    fpos[f, k, j] = xpos[frame_bodies[k], j]
+                for j in range(4):
+                    fquat[f, k, j] = xquat[frame_bodies[k], j]
+            f += 1
 
 
 def build_spec(scenario: Scenario) -> mujoco.MjSpec:
@@ -234,7 +304,7 @@ class DualArmSystem:
             "P": P,
             "L": L,
             "L_z": L[2],
-            "kinetic_energy": 0.5 * float(d.qvel @ self._Mq),
+            "kinetic_energy": 0.5 * _dot(d.qvel, self._Mq),
             "target_rate": float(d.cvel[self.target_id, 2]),
             "base_attitude_error": float(d.qpos[self._theta_adr]) - self.theta0,
             "com": d.subtree_com[b].tolist(),
@@ -263,7 +333,7 @@ class DualArmSystem:
 
     def log_row_template(self) -> list:
         """The messages of :meth:`log_step` as skeletons (tsrsim.rowenc): the writer process
-        encodes blocks of rows with them; :meth:`log_row_values` gives a row's numbers."""
+        encodes blocks of rows with them; :meth:`log_rows` gives their numbers."""
         from tsrsim.rowenc import NUM
 
         return [
@@ -273,25 +343,24 @@ class DualArmSystem:
                              "target_rate": NUM, "base_attitude_error": NUM, "com": [NUM] * 3, "t": NUM}),
         ]
 
-    def log_row_values(self, t: float, command: np.ndarray, out: np.ndarray) -> None:
-        """The numbers of :meth:`log_step`'s messages, in the order of :meth:`log_row_template`:
-        the same floats :meth:`diagnostics` computes (kinematics, ``cvel`` and ``qM`` must be
-        current: :meth:`log_forward`)."""
-        m, d = self.model, self.data
-        mujoco.mj_subtreeVel(m, d)
-        mujoco.mj_mulM(m, d, self._Mq, d.qvel)
-        _row_kernel(out, t, command, d.qpos, d.qvel, d.subtree_linvel, d.subtree_angmom, d.cvel,
-                    d.subtree_com, 0.5 * float(d.qvel @ self._Mq), self.total_mass, self.theta0,
-                    self._row_index)
+    def log_rows(self, rows: np.ndarray, cols, out: np.ndarray, frame_rows: np.ndarray,
+                 frame_bodies: np.ndarray):
+        """The numbers of :meth:`log_row_template` for a block of writer records (tsrsim.logproc),
+        in one kernel: the same floats :meth:`log_step` writes.
 
-    def log_forward(self) -> None:
-        """What :meth:`log_row_values` and the frame transforms need of a forward pass, from
-        (qpos, qvel): kinematics, CoM quantities, the mass matrix, body velocities."""
+        ``cols``: (qpos column, qvel column, command column, command size) of ``rows``;
+        ``out``: (rows, n) numbers; returns the body positions and quaternions of
+        ``frame_bodies`` at ``frame_rows`` (sorted). MjData's qpos and qvel are left at the
+        last row's state with kinematics, CoM quantities, mass matrix and velocities current.
+        """
         m, d = self.model, self.data
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_crb(m, d)
-        mujoco.mj_comVel(m, d)
+        fpos = np.empty((frame_rows.size, frame_bodies.size, 3))
+        fquat = np.empty((frame_rows.size, frame_bodies.size, 4))
+        _rows_kernel(_MJ_FUNCS, m._address, d._address, np.ascontiguousarray(rows), np.asarray(cols, dtype=np.int64),
+                     d.qpos, d.qvel, d.xpos, d.xquat, d.subtree_linvel, d.subtree_angmom, d.cvel,
+                     d.subtree_com, self._Mq, self.total_mass, self.theta0, self._row_index,
+                     frame_bodies, out, frame_rows, fpos, fquat)
+        return fpos, fquat
 
     def prepare_measurement(self, controller) -> bool:
         """Whether the loop must run a forward pass after the physics steps for this system to
