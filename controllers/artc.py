@@ -70,6 +70,7 @@ from typing import Any
 import numpy as np
 
 from controllers import ControllerContext, register
+from controllers import tc
 from controllers.rbf import DEFAULT_SCALES, INPUT_NAMES, RBFNetwork
 from controllers.tc import (
     TCController,
@@ -139,7 +140,8 @@ def ultimate_bound(gains: ARTCGains, l: float, Theta_star=None) -> float:
 class ARTCController(TCController):
     """TC + RBF uncertainty estimate + saturated robust term (see the module docstring).
 
-    Args: as :class:`~controllers.tc.TCController`, plus ``rbf`` (:class:`RBFNetwork`).
+    Args: as :class:`~controllers.tc.TCController` (``kernel`` included: the compiled step
+    covers ARTC's terms), plus ``rbf`` (:class:`RBFNetwork`).
     """
 
     name = "artc"
@@ -147,21 +149,30 @@ class ARTCController(TCController):
     log_keys = TCController.log_keys + ("rho_hat", "Theta_hat_norm")
 
     def __init__(self, gains: ARTCGains, nominal, h, control_dt: float, rbf: RBFNetwork,
-                 impedance=None, allocator=None):
+                 impedance=None, allocator=None, kernel: bool = True):
         if not isinstance(gains, ARTCGains):
             raise TypeError(f"gains: expected ARTCGains, found {type(gains).__name__}")
         if not isinstance(rbf, RBFNetwork):
             raise TypeError(f"rbf: expected RBFNetwork, found {type(rbf).__name__}")
         self.rbf = rbf
-        self.Theta_hat = np.zeros((rbf.n_neurons, 3))
-        self._rho_hat, self._eta = np.zeros(3), np.zeros(3)
+        self._Theta = np.zeros((rbf.n_neurons, 3))
         self._inv_eps = 1.0 / gains.epsilon
-        super().__init__(gains, nominal, h, control_dt, impedance=impedance, allocator=allocator)
+        super().__init__(gains, nominal, h, control_dt, impedance=impedance, allocator=allocator, kernel=kernel)
+
+    @property
+    def Theta_hat(self) -> np.ndarray:
+        """The adaptive weights, (n, 3) (assigning copies into them: the compiled step advances
+        this array in place)."""
+        return self._Theta
+
+    @Theta_hat.setter
+    def Theta_hat(self, value) -> None:
+        self._Theta[...] = value
 
     def reset(self) -> None:
         """TC reset; adaptive weights back to 0."""
         super().reset()
-        self.Theta_hat.fill(0.0)
+        self._Theta.fill(0.0)
         self._rho_hat.fill(0.0)
         self._eta.fill(0.0)
 
@@ -170,8 +181,26 @@ class ARTCController(TCController):
         out = super().state()
         out["rho_hat"] = self._rho_hat.copy()
         out["eta"] = self._eta.copy()
-        out["Theta_hat_norm"] = float(np.linalg.norm(self.Theta_hat))
+        th = self._Theta.reshape(-1)  # np.linalg.norm's own computation, without its overhead
+        out["Theta_hat_norm"] = math.sqrt(float(th.dot(th)))
         return out
+
+    def _kernel_terms(self, P: np.ndarray):
+        """``(Theta_hat, R, phi)`` for the compiled step (R: the network's centres and
+        -1 / (2 sigma^2); phi: Phi's buffer), ARTC's entries of ``P``; None if a part has no
+        compiled form."""
+        rbf = self.rbf
+        if type(self)._add_terms is not ARTCController._add_terms or type(rbf) is not RBFNetwork:
+            return None
+        g = self.gains
+        P[tc._P_ARTC] = 1.0
+        P[tc._P_ETA:tc._P_ETA + 3], P[tc._P_INV_EPS:tc._P_INV_EPS + 3] = g.eta_delta, self._inv_eps
+        P[tc._P_F_RHO], P[tc._P_K_RHO] = g.F_rho, g.k_rho
+        P[tc._P_Y0:tc._P_Y0 + 6], P[tc._P_INV_S:tc._P_INV_S + 6] = rbf.offset, rbf._inv_S
+        R = np.zeros((rbf.n_neurons, tc._R_COLS))
+        R[:, :6] = rbf.centres
+        R[:, 6] = rbf._minus_half_inv_s2
+        return self._Theta, R, np.zeros(rbf.n_neurons)
 
     def _add_terms(self, xi: np.ndarray, xid: np.ndarray, r: np.ndarray, Q: np.ndarray) -> None:
         g = self.gains
