@@ -48,11 +48,35 @@ from dataclasses import dataclass
 import mujoco
 import numba
 import numpy as np
+from llvmlite import ir as _llvm_ir
+from numba.core import cgutils as _cgutils
+from numba.core import types as _nb_types
+from numba.extending import intrinsic as _intrinsic
 
 MIN_IMPEDANCE = float(mujoco.mjMINIMP)  # 1e-4: the smallest solimp d MuJoCo accepts
 
 _PARALLEL_SIN2 = 1e-12  # sin^2 of the angle below which two axes count as parallel
 _TINY_LEN2 = 1e-24      # m^2: a segment shorter than 1e-12 m is a point
+
+
+@_intrinsic
+def _fma(typingctx, a, b, c):
+    """``a * b + c`` with one rounding (LLVM ``llvm.fma.f64``), in jitted code.
+
+    NumPy's small dot and matrix-vector products (BLAS, ``A @ x``) accumulate with fused
+    multiply-adds from a zero start, ``fma(a2, b2, fma(a1, b1, fma(a0, b0, 0)))``: the
+    kernels that replace them use the same chain so that their results agree bit for bit.
+    """
+    sig = _nb_types.float64(_nb_types.float64, _nb_types.float64, _nb_types.float64)
+
+    def codegen(context, builder, signature, args):
+        f64 = _llvm_ir.DoubleType()
+        fn = _cgutils.get_or_insert_function(builder.module, _llvm_ir.FunctionType(f64, [f64, f64, f64]),
+                                             "llvm.fma.f64")
+        a_, b_, c_ = (context.cast(builder, v, t, _nb_types.float64) for v, t in zip(args, signature.args))
+        return builder.call(fn, [a_, b_, c_])
+
+    return sig, codegen
 
 
 # ---------------------------------------------------------------------------------------
@@ -377,10 +401,112 @@ def _analytic_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, 
             contrib[body, 5] += sgn * (dx * fy - dy * fx)
 
 
+@numba.njit(cache=True)
+def _analytic_report_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib,
+                            evaluate, ref_src, active, penetration, force, point, wrench, ref,
+                            n_contacts):  # pragma: no cover - jitted
+    """:meth:`AnalyticContact.report`'s arrays: evaluate (if asked), then fill the outputs.
+
+    The same arithmetic as the NumPy expressions it replaces: ``penetration = -delta`` where
+    active, else 0; ``wrench = (F_x, F_y, r_x F_y - r_y F_x) * active`` with ``r = point - ref``.
+    """
+    if evaluate:
+        _analytic_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib)
+    rx0, ry0, rz0 = ref_src[0], ref_src[1], ref_src[2]
+    ref[0], ref[1], ref[2] = rx0, ry0, rz0
+    for i in range(out.shape[0]):
+        a = out[i, 0] > 0.0
+        s = 1.0 if a else 0.0
+        active[i] = a
+        n_contacts[i] = 1 if a else 0
+        penetration[i] = -out[i, 1] if a else 0.0
+        fx, fy = out[i, 3], out[i, 4]
+        px, py = out[i, 6], out[i, 7]
+        force[i, 0], force[i, 1], force[i, 2] = fx, fy, out[i, 5]
+        point[i, 0], point[i, 1], point[i, 2] = px, py, out[i, 8]
+        wrench[i, 0] = fx * s
+        wrench[i, 1] = fy * s
+        wrench[i, 2] = ((px - rx0) * fy - (py - ry0) * fx) * s
+
+
+@numba.njit(cache=True)
+def _mujoco_report_kernel(geoms, dists, efc_address, exclude, frames, pos, friction, dims, efc_force,
+                          pyramidal, hg, place_of, ref, force, penetration, point, wrench, count,
+                          active):  # pragma: no cover - jitted
+    """:meth:`MujocoContact.report`'s accumulation over ``data.contact`` (outputs zeroed on entry).
+
+    Per contact between the handle and a place geom (in contact order): the force of
+    ``mj_contactForce`` (pyramid decoded, or the elliptic components copied), rotated to world
+    axes as NumPy's ``frame.T @ f`` does (FMA chain), signed for the target; summed per place
+    with its moment about ``ref``, the force-weighted point and the deepest penetration.
+    """
+    n = force.shape[0]
+    moment_pts = np.zeros((n, 3))
+    weight = np.zeros(n)
+    pos_sum = np.zeros((n, 3))
+    mz = np.zeros(n)
+    f6 = np.zeros(6)
+    for c in range(geoms.shape[0]):
+        g0, g1 = geoms[c, 0], geoms[c, 1]
+        if not ((g0 == hg or g1 == hg) and dists[c] < 0.0):
+            continue
+        other = g0 if g1 == hg else g1
+        i = place_of[other] if 0 <= other < place_of.shape[0] else -1
+        if i < 0 or exclude[c] != 0 or efc_address[c] < 0:
+            continue
+        # mj_contactForce: force:torque in the contact frame
+        adr, dim = efc_address[c], dims[c]
+        for k in range(6):
+            f6[k] = 0.0
+        if pyramidal:
+            if dim == 1:
+                f6[0] = efc_force[adr]
+            else:
+                f6[0] = 0.0
+                for k in range(2 * (dim - 1)):
+                    f6[0] += efc_force[adr + k]
+                for k in range(dim - 1):
+                    f6[k + 1] = (efc_force[adr + 2 * k] - efc_force[adr + 2 * k + 1]) * friction[c, k]
+        else:
+            for k in range(dim):
+                f6[k] = efc_force[adr + k]
+        # force on geom2 in world axes, frame^T f; the target's side decides the sign
+        sgn = -1.0 if g0 == hg else 1.0
+        fw = np.empty(3)
+        for k in range(3):
+            fw[k] = sgn * _fma(frames[c, 6 + k], f6[2], _fma(frames[c, 3 + k], f6[1],
+                                                             _fma(frames[c, k], f6[0], 0.0)))
+        px, py, pz = pos[c, 0], pos[c, 1], pos[c, 2]
+        force[i, 0] += fw[0]
+        force[i, 1] += fw[1]
+        force[i, 2] += fw[2]
+        mz[i] += (px - ref[0]) * fw[1] - (py - ref[1]) * fw[0]
+        fn = f6[0]
+        moment_pts[i, 0] += fn * px
+        moment_pts[i, 1] += fn * py
+        moment_pts[i, 2] += fn * pz
+        weight[i] += fn
+        pos_sum[i, 0] += px
+        pos_sum[i, 1] += py
+        pos_sum[i, 2] += pz
+        count[i] += 1
+        if -dists[c] > penetration[i]:
+            penetration[i] = -dists[c]
+    for i in range(n):
+        active[i] = count[i] > 0
+        if active[i]:
+            for k in range(3):
+                point[i, k] = moment_pts[i, k] / weight[i] if weight[i] > 0 else pos_sum[i, k] / count[i]
+        wrench[i, 0] = force[i, 0]
+        wrench[i, 1] = force[i, 1]
+        wrench[i, 2] = mz[i]
+
+
 # ---------------------------------------------------------------------------------------
 # Analytic model
 
 _AXIS_TYPES = (int(mujoco.mjtGeom.mjGEOM_CAPSULE), int(mujoco.mjtGeom.mjGEOM_CYLINDER))
+_CONE_PYRAMIDAL = int(mujoco.mjtCone.mjCONE_PYRAMIDAL)
 
 
 def _face_table(model, geom_id: int, face: PlaneFace, place: str) -> list[float]:
@@ -550,17 +676,21 @@ class AnalyticContact:
         """The :class:`ContactReport` at the current state (``evaluate=False``: of the last evaluation)."""
         if data is not None and data is not self.data:
             raise ValueError("AnalyticContact.report: data is not the MjData this model is bound to")
-        if evaluate:
-            self.evaluate()
-        o = self.out
-        active = o[:, 0] > 0.0
-        ref = _reference_point(self.model, self.data, self._site, reference_point_O)
-        force, point = o[:, 3:6].copy(), o[:, 6:9].copy()
-        return ContactReport(
-            names=self.names, active=active, penetration=np.where(active, -o[:, 1], 0.0),
-            force_O=force, point_O=point, wrench_O=_wrench_about(force, point, ref) * active[:, None],
-            reference_point_O=ref, n_contacts=active.astype(int),
-        )
+        # One kernel call: the evaluation (unless evaluate=False) and every report array.
+        n = self.out.shape[0]
+        ref = ref_out = np.empty(3)
+        if reference_point_O is not None:  # the report keeps the caller's point (as an array)
+            ref = src = _reference_point(self.model, self.data, self._site, reference_point_O)
+        else:
+            src = self.__dict__.get("_ref_src")
+            if src is None:  # bound once: the site's row of site_xpos (a view), or the origin
+                src = self._ref_src = (self.data.site_xpos[self._site] if self._site >= 0 else np.zeros(3))
+        active, pen, ncont = np.empty(n, dtype=bool), np.empty(n), np.empty(n, dtype=int)
+        force, point, wrench = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
+        _analytic_report_kernel(*self._args, bool(evaluate), src, active, pen, force, point, wrench, ref_out,
+                                ncont)
+        return ContactReport(names=self.names, active=active, penetration=pen, force_O=force, point_O=point,
+                             wrench_O=wrench, reference_point_O=ref, n_contacts=ncont)
 
 
 def disable_mujoco_pairs(spec_or_model, places=TSR_PLACES, handle_geom: str = TSR_HANDLE_GEOM) -> None:
@@ -759,46 +889,21 @@ class MujocoContact:
     def report(self, model: mujoco.MjModel, data: mujoco.MjData, reference_point_O=None) -> ContactReport:
         """Contacts of the last ``mj_forward``/``mj_step``, summed per place."""
         n = len(self.places)
-        force = np.zeros((n, 3))
-        moment_pts = np.zeros((n, 3))  # sum of f_n * pos, for the force-weighted point
-        weight = np.zeros(n)
-        pos_sum = np.zeros((n, 3))
-        count = np.zeros(n, dtype=int)
-        pen = np.zeros(n)
+        force, point, wrench = np.zeros((n, 3)), np.zeros((n, 3)), np.zeros((n, 3))
+        count, pen, active = np.zeros(n, dtype=int), np.zeros(n), np.zeros(n, dtype=bool)
         ref = _reference_point(model, data, self._site, reference_point_O)
-        mz = np.zeros(n)
-        hg = self._hg
         if data.ncon:
-            con = data.contact  # each field access copies all contacts: read them once
-            geoms, dists, addr, excl = con.geom, con.dist, con.efc_address, con.exclude
-            frames = pos = None
-            for c in np.flatnonzero(((geoms[:, 0] == hg) | (geoms[:, 1] == hg)) & (dists < 0.0)):
-                other = int(geoms[c, 0] if geoms[c, 1] == hg else geoms[c, 1])
-                i = self._place_of.get(other)
-                if i is None or excl[c] or addr[c] < 0:
-                    continue
-                if frames is None:
-                    frames, pos = con.frame, con.pos
-                dist = dists[c]
-                mujoco.mj_contactForce(model, data, int(c), self._f6)
-                # force on geom2 in world axes; the target's side decides the sign
-                f = frames[c].reshape(3, 3).T @ self._f6[:3]
-                if geoms[c, 0] == hg:
-                    f = -f
-                p = pos[c]
-                force[i] += f
-                r = p - ref
-                mz[i] += r[0] * f[1] - r[1] * f[0]
-                moment_pts[i] += self._f6[0] * p
-                weight[i] += self._f6[0]
-                pos_sum[i] += p
-                count[i] += 1
-                pen[i] = max(pen[i], -dist)
-        active = count > 0
-        point = np.zeros((n, 3))
-        for i in np.flatnonzero(active):
-            point[i] = moment_pts[i] / weight[i] if weight[i] > 0 else pos_sum[i] / count[i]
-        wrench = np.column_stack([force[:, 0], force[:, 1], mz])
+            place_of = self.__dict__.get("_place_arr")
+            if place_of is None:  # geom id -> place index (-1: not a place), built once
+                place_of = np.full(max(self._place_of, default=-1) + 1, -1, dtype=np.int64)
+                for g, i in self._place_of.items():
+                    place_of[g] = i
+                self._place_arr = place_of
+            con = data.contact  # strided views of the contact structs
+            _mujoco_report_kernel(con.geom, con.dist, con.efc_address, con.exclude, con.frame, con.pos,
+                                  con.friction, con.dim, data.efc_force,
+                                  int(model.opt.cone) == _CONE_PYRAMIDAL, self._hg, place_of, ref,
+                                  force, pen, point, wrench, count, active)
         return ContactReport(names=self.names, active=active, penetration=pen, force_O=force,
                              point_O=point, wrench_O=wrench, reference_point_O=ref, n_contacts=count)
 

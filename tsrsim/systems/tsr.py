@@ -176,8 +176,10 @@ class TSRSystem:
         return self.data.qpos[self._finger_qadr].copy()
 
     # ------------------------------------------------------------ measurement
-    def _target_yaw(self) -> float:
-        psi = _yaw(self.data.xmat[self._target_id])
+    def _target_yaw(self, psi: float | None = None) -> float:
+        """Unwrapped target yaw; ``psi``: the current wrapped yaw when already known."""
+        if psi is None:
+            psi = _yaw(self.data.xmat[self._target_id])
         d = (psi - self._psi_t_last + math.pi) % (2 * math.pi) - math.pi
         self._psi_t_unwrapped += d
         self._psi_t_last = psi
@@ -185,19 +187,24 @@ class TSRSystem:
 
     def measure(self, t: float) -> TSRMeasurement:
         m, d = self.model, self.data
-        self._coords = c = tm.tether_coordinates(m, d)
-        mujoco.mj_rnePostConstraint(m, d)  # cacc for the accelerations below
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
-        v_h = self._vel6[3:5].copy()
-        mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._acc6, 0)
-        a_h = self._acc6[3:5].copy()
-        mujoco.mj_objectAcceleration(m, d, mujoco.mjtObj.mjOBJ_BODY, self._target_id, self._acc6, 0)
-        psidd_t = float(self._acc6[2])
+        # Kinematics in one kernel (tm._measure_kernel) over arrays bound once per MjData:
+        # tether coordinates, the handle site's position, velocity and acceleration
+        # (mj_objectVelocity / mj_objectAcceleration) and the target's yaw, rate, acceleration.
+        bound = self.__dict__.get("_measure_bound")
+        if bound is None or bound[0] is not d:
+            hs, tid = self._handle_site, self._target_id
+            hb = int(m.site_bodyid[hs])
+            idx = np.concatenate([tm._tether_index(m), [hs, hb, int(m.body_rootid[hb]), tid]]).astype(np.int64)
+            bound = self._measure_bound = (d, (d.site_xpos, d.xmat, d.cvel, d.cacc, d.subtree_com, idx))
+        mujoco.mj_rnePostConstraint(m, d)  # cacc for the accelerations
+        out = np.empty(15)
+        tm._measure_kernel(*bound[1], out)
+        self._coords = tm.TetherCoordinates._make(out[:6].tolist())
+        psi_t, psid_t, psidd_t = out[12:15].tolist()
         self._report = rep = self.contact.report(m, d)
         return TSRMeasurement(
-            t=t, xi=np.array([c.l, c.alpha, c.psi]), xid=np.array([c.ldot, c.alphadot, c.psidot]),
-            r_handle_O=d.site_xpos[self._handle_site][:2].copy(), v_handle_O=v_h, a_handle_O=a_h,
-            psi_t=self._target_yaw(), psid_t=float(d.cvel[self._target_id][2]), psidd_t=psidd_t,
+            t=t, xi=out[0:3], xid=out[3:6], r_handle_O=out[6:8], v_handle_O=out[8:10], a_handle_O=out[10:12],
+            psi_t=self._target_yaw(psi_t), psid_t=psid_t, psidd_t=psidd_t,
             contact_wrench_O=np.array(rep.wrench_O), contact_names=PLACE_NAMES,
         )
 
@@ -206,20 +213,24 @@ class TSRSystem:
         u = np.array(command, dtype=float)
         if u.shape != (4,):
             raise ValueError(f"command: expected shape (4,) = (T, F_x_O, F_y_O, tau_z), got {u.shape}")
-        lo, hi = self.model.actuator_ctrlrange[self._reel]
-        u[0] = min(max(u[0], lo), hi)  # the reel can only pull
+        T, fx, fy, tz = u.tolist()  # Python floats: the same IEEE arithmetic, less overhead
+        lo, hi = self.model.actuator_ctrlrange[self._reel].tolist()
+        u[0] = T = min(max(T, lo), hi)  # the reel can only pull
         if self._F_max is not None:
-            n = math.hypot(u[1], u[2])
+            n = math.hypot(fx, fy)
             if n > self._F_max:
-                u[1:3] *= self._F_max / n
+                s = self._F_max / n
+                u[1] = fx = fx * s
+                u[2] = fy = fy * s
         if self._tau_max is not None:
-            u[3] = min(max(u[3], -self._tau_max), self._tau_max)
-        R = self.data.xmat[self._gripper_id]  # body -> world, row-major
+            u[3] = tz = min(max(tz, -self._tau_max), self._tau_max)
         d = self.data
-        d.ctrl[self._reel] = u[0]
-        d.ctrl[self._txb] = R[0] * u[1] + R[3] * u[2]  # R^T F
-        d.ctrl[self._tyb] = R[1] * u[1] + R[4] * u[2]
-        d.ctrl[self._tz] = u[3]
+        r0, r1, _, r3, r4 = d.xmat[self._gripper_id, :5].tolist()  # body -> world, row-major
+        ctrl = d.ctrl
+        ctrl[self._reel] = T
+        ctrl[self._txb] = r0 * fx + r3 * fy  # R^T F
+        ctrl[self._tyb] = r1 * fx + r4 * fy
+        ctrl[self._tz] = tz
         return u
 
     def state_vector(self) -> np.ndarray:

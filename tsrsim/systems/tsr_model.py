@@ -73,13 +73,16 @@ from __future__ import annotations
 import argparse
 import math
 import sys
+import weakref
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal, NamedTuple
 
 import mujoco
+import numba
 import numpy as np
 
+from tsrsim.contact import _fma
 from tsrsim.paths import models_dir
 
 # --------------------------------------------------------------------------- gripper geometry
@@ -625,29 +628,80 @@ def initial_state(
     mujoco.mj_forward(model, data)
 
 
+@numba.njit(cache=True)
+def _tether_kernel(site_xpos, xmat, cvel, subtree_com, idx, out):  # pragma: no cover - jitted
+    """:func:`tether_coordinates`' arithmetic: ``out[0:6] = (l, alpha, psi, ldot, alphadot, psidot)``.
+
+    ``idx[0:4]``: the ``attach`` site, its body, that body's root, the gripper body. The
+    velocity of A is ``mj_objectVelocity``'s (world axes), ``v = v_c - (A - c) x omega`` with
+    ``c`` the root subtree's CoM; ``A . v`` is NumPy's 3-vector dot (FMA chain).
+    """
+    s, b, r, g = idx[0], idx[1], idx[2], idx[3]
+    ax, ay, az = site_xpos[s, 0], site_xpos[s, 1], site_xpos[s, 2]
+    dx, dy, dz = ax - subtree_com[r, 0], ay - subtree_com[r, 1], az - subtree_com[r, 2]
+    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    vx = cvel[b, 3] - (dy * wz - dz * wy)
+    vy = cvel[b, 4] - (dz * wx - dx * wz)
+    vz = cvel[b, 5] - (dx * wy - dy * wx)
+    rho2 = ax * ax + ay * ay
+    l = math.sqrt(rho2 + az * az)
+    out[0] = l
+    out[1] = math.atan2(ay, ax)
+    out[2] = math.atan2(xmat[g, 3], xmat[g, 0])
+    out[3] = _fma(az, vz, _fma(ay, vy, _fma(ax, vx, 0.0))) / l
+    out[4] = (ax * vy - ay * vx) / rho2
+    out[5] = cvel[g, 2]
+
+
+@numba.njit(cache=True)
+def _measure_kernel(site_xpos, xmat, cvel, cacc, subtree_com, idx, out):  # pragma: no cover - jitted
+    """The kinematic part of ``TSRSystem.measure`` in one call (``cacc`` after ``mj_rnePostConstraint``).
+
+    ``idx``: as :func:`_tether_kernel`, then the handle site, its body, that body's root and
+    the target body. ``out``: ``[0:6]`` the tether coordinates, ``[6:8]`` the handle site's
+    (x, y), ``[8:10]`` its velocity and ``[10:12]`` its acceleration (``mj_objectVelocity`` /
+    ``mj_objectAcceleration``, world axes: ``a = a_c - (p - c) x alpha + omega x v``), ``[12]``
+    the target yaw ``atan2(R[1, 0], R[0, 0])``, ``[13]`` its rate, ``[14]`` its acceleration.
+    """
+    _tether_kernel(site_xpos, xmat, cvel, subtree_com, idx, out)
+    h, b, r, t = idx[4], idx[5], idx[6], idx[7]
+    px, py, pz = site_xpos[h, 0], site_xpos[h, 1], site_xpos[h, 2]
+    dx, dy, dz = px - subtree_com[r, 0], py - subtree_com[r, 1], pz - subtree_com[r, 2]
+    wx, wy, wz = cvel[b, 0], cvel[b, 1], cvel[b, 2]
+    vx = cvel[b, 3] - (dy * wz - dz * wy)
+    vy = cvel[b, 4] - (dz * wx - dx * wz)
+    vz = cvel[b, 5] - (dx * wy - dy * wx)
+    ex, ey, ez = cacc[b, 0], cacc[b, 1], cacc[b, 2]
+    out[6], out[7] = px, py
+    out[8], out[9] = vx, vy
+    out[10] = (cacc[b, 3] - (dy * ez - dz * ey)) + (wy * vz - wz * vy)
+    out[11] = (cacc[b, 4] - (dz * ex - dx * ez)) + (wz * vx - wx * vz)
+    out[12] = math.atan2(xmat[t, 3], xmat[t, 0])
+    out[13] = cvel[t, 2]
+    out[14] = cacc[t, 2]
+
+
+_TETHER_INDEX = weakref.WeakKeyDictionary()  # model -> idx of _tether_kernel
+
+
+def _tether_index(model: mujoco.MjModel) -> np.ndarray:
+    """(attach site, its body, that body's root, gripper body) of a model."""
+    site = model.site("attach").id
+    body = int(model.site_bodyid[site])
+    return np.array([site, body, int(model.body_rootid[body]), model.body("gripper").id], dtype=np.int64)
+
+
 def tether_coordinates(model: mujoco.MjModel, data: mujoco.MjData) -> TetherCoordinates:
     """(l, alpha, psi, ldot, alphadot, psidot) from the current kinematics (after mj_forward).
 
     l, alpha from the ``attach`` site (point A); psi from the gripper's orientation,
     ``atan2(R[1, 0], R[0, 0])`` with R its body-to-world matrix (psi = 0 <=> y_b along +y)."""
-    site = model.site("attach").id
-    A = data.site_xpos[site]
-    vel = np.zeros(6)
-    mujoco.mj_objectVelocity(model, data, mujoco.mjtObj.mjOBJ_SITE, site, vel, 0)  # [w; v] world
-    Ax, Ay = float(A[0]), float(A[1])
-    vx, vy = float(vel[3]), float(vel[4])
-    rho2 = Ax * Ax + Ay * Ay
-    l = math.sqrt(rho2 + float(A[2]) ** 2)
-    R = data.xmat[model.body("gripper").id]
-    psi = math.atan2(R[3], R[0])
-    return TetherCoordinates(
-        l=l,
-        alpha=math.atan2(Ay, Ax),
-        psi=psi,
-        ldot=float(A @ vel[3:]) / l,
-        alphadot=(Ax * vy - Ay * vx) / rho2,
-        psidot=float(data.cvel[model.body("gripper").id][2]),
-    )
+    idx = _TETHER_INDEX.get(model)
+    if idx is None:
+        idx = _TETHER_INDEX[model] = _tether_index(model)
+    out = np.empty(6)
+    _tether_kernel(data.site_xpos, data.xmat, data.cvel, data.subtree_com, idx, out)
+    return TetherCoordinates._make(out.tolist())
 
 
 # ------------------------------------------------------------------------------ scene.xml
