@@ -465,6 +465,7 @@ class TDEController:
         """The row views of the state block, as the reference code's working arrays."""
         for name, row in zip(_ROW_ATTRS, self._S):
             setattr(self, name, row)
+        self._state_block = self._S[:len(self._state_keys)]  # the rows state() returns
 
     def _pack_gains(self) -> None:
         """Hook for subclasses: put their constant gains into ``self._P`` / ``self._S``."""
@@ -492,7 +493,7 @@ class TDEController:
 
     def __getstate__(self):  # row views and the bound step do not survive copy/pickle as views
         state = self.__dict__.copy()
-        for name in _ROW_ATTRS + ("step",):
+        for name in _ROW_ATTRS + ("_state_block", "step"):
             state.pop(name, None)
         return state
 
@@ -515,8 +516,8 @@ class TDEController:
 
         (TDE-ASMC adds k, the gains used in the last command, k_dot and sgn_delta(s).)
         """
-        # one copy of the leading rows of the state block; each value is a row of it
-        return dict(zip(self._state_keys, self._S[:len(self._state_keys)].copy()))
+        # one copy of the leading rows of the state block; each value is a row of that copy
+        return dict(zip(self._state_keys, self._state_block.copy()))
 
     def _reference_state(self) -> dict[str, np.ndarray]:
         """:meth:`state` as separate copies (the original implementation; for the tests)."""
