@@ -535,6 +535,14 @@ class TDEController:
     #: the part of :meth:`state` logged every control step (the rest is for inspection)
     log_keys = ("e", "e_dot", "s", "q_d", "qd_d")
 
+    def log_into(self, out: np.ndarray) -> None:
+        """Write the :attr:`log_keys` values of :meth:`state`, flattened in key order, into
+        ``out`` (1-D, contiguous): what the log writer records each step, without the dict."""
+        rows = self.__dict__.get("_log_rows")
+        if rows is None:
+            rows = self._log_rows = np.array([self._state_keys.index(k) for k in self.log_keys])
+        np.take(self._S, rows, axis=0, out=out.reshape(rows.size, -1))
+
     def record_applied(self, tau_applied) -> None:
         """Use ``tau_applied`` (N m, e.g. after saturation) as tau(t-L) at the next step."""
         u = np.asarray(tau_applied, dtype=float)

@@ -66,12 +66,14 @@ def test_interrupted_run_with_the_writer_process_is_complete(tmp_path):
 
 def test_exact_acceleration_is_never_stale_and_fd_mode_gets_nan():
     """Without the forward pass after the step (finite-difference controllers) the measured
-    qdd is NaN, not the previous step's value; with acceleration='exact' it is qacc."""
+    qdd is None ("not provided"), not the previous step's value; with 'exact' it is qacc."""
     sim = Simulation(load_scenario("detumble", ["duration_s=0.05"]))
     assert sim.system.prepare_measurement(sim.controller) is False
-    assert np.isnan(sim.system.measure(0.0).qdd).all()
+    assert sim.system.measure(0.0).qdd is None
     exact = Simulation(load_scenario("detumble", ["duration_s=0.05", "controller.params.acceleration=exact"]))
     assert exact.system.prepare_measurement(exact.controller) is True
+    qdd = exact.system.measure(0.0).qdd
+    assert qdd is not None and np.array_equal(qdd, exact.data.qacc[2:9])
 
 
 def test_unknown_writer_is_refused():

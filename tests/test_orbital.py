@@ -164,3 +164,35 @@ def test_external_loads_are_applied_with_orbital_forces():
     with ext:
         mujoco.mj_forward(m, d)
     np.testing.assert_allclose(d.qacc[:3], (3 * W**2 * 10.0, 2.0, 0.0), rtol=1e-12, atol=1e-15)
+
+
+@pytest.mark.parametrize("scenario", ["detumble", "vbar_capture"])
+def test_subtree_projection_equals_mj_applyFT_per_body(scenario):
+    """The native callback's O(n) projection of the body wrenches (orbital forcing, on every
+    body of the 20-segment tether too) gives the generalized forces of one mj_applyFT per
+    body (what MuJoCo does with xfrc_applied), at random states, to 1e-12 of their scale."""
+    from tsrsim.scenario import load_scenario
+    from tsrsim.sim import Simulation
+
+    sim = Simulation(load_scenario(scenario, ["orbit.enabled=true"]))
+    m, d = sim.model, sim.data
+    rng = np.random.default_rng(3)
+    sim.system.reset()
+    q0 = d.qpos.copy()
+    for _ in range(5):
+        d.qpos[:] = q0
+        d.qvel[:] = rng.normal(scale=0.2, size=m.nv)
+        mujoco.mj_normalizeQuat(m, d.qpos)
+        ext = ExternalForces(m, d, sim.orbital)
+        ext.loads[1:] = rng.normal(size=(m.nbody - 1, 6))  # and arbitrary held loads
+        mujoco.mj_forward(m, d)
+        base = d.qfrc_passive.copy()
+        with ext:
+            mujoco.mj_forward(m, d)
+        got = d.qfrc_passive - base
+        want = np.zeros(m.nv)
+        for b in range(1, m.nbody):
+            mujoco.mj_applyFT(m, d, ext.wrench[b, :3], ext.wrench[b, 3:], d.xipos[b], b, want)
+        assert np.abs(want).max() > 0.1
+        np.testing.assert_allclose(got, want, rtol=0, atol=1e-12 * np.abs(want).max())
+        assert not d.xfrc_applied.any()

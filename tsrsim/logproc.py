@@ -77,15 +77,16 @@ class _Layout:
                     kind, shape = f"array:{a.dtype.str}", a.shape
                 self.fields.append((k, shape, kind, int(np.prod(shape, dtype=int))))
         self.size = sum(f[3] for f in self.fields)
+        # (key, slice of the record, reshape needed): 0-d and 1-D values assign as they are.
+        self._plan, i = [], 0
+        for k, shape, kind, n in self.fields:
+            self._plan.append((k, slice(i, i + n) if shape else i, len(shape) > 1))
+            i += n
 
     def flatten(self, message: dict[str, Any], out: np.ndarray) -> None:
-        i = 0
-        for k, _, kind, n in self.fields:
-            if kind.startswith("array"):
-                out[i:i + n] = np.ravel(message[k])
-            else:
-                out[i] = message[k]
-            i += n
+        for k, sl, flat in self._plan:
+            v = message[k]
+            out[sl] = v.reshape(-1) if flat else v
 
     def unflatten(self, v: np.ndarray) -> dict[str, Any]:
         msg, i = {}, 0
@@ -135,6 +136,13 @@ class ProcessLog:
         self.layout = _Layout(first)
         extra = sim.system.log_extra() if hasattr(sim.system, "log_extra") else np.zeros(0)
         n_u = len(sim.system.actuator_names)
+        # The MuJoCo part of a record is mj_getState's (time, qpos, qvel, act, ctrl): one call.
+        self.state_spec = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS
+                              | mujoco.mjtState.mjSTATE_QVEL | mujoco.mjtState.mjSTATE_ACT
+                              | mujoco.mjtState.mjSTATE_CTRL)
+        n_state = mujoco.mj_stateSize(m, self.state_spec)
+        if n_state != 1 + m.nq + m.nv + m.na + m.nu:
+            raise RuntimeError(f"mj_stateSize {n_state}: not (time, qpos, qvel, act, ctrl)")
         sizes = [("t_ns", 1), ("flags", 1), ("time", 1), ("qpos", m.nq), ("qvel", m.nv),
                  ("act", m.na), ("ctrl", m.nu), ("u", n_u), ("controller", self.layout.size),
                  ("extra", np.size(extra))]
@@ -144,15 +152,23 @@ class ProcessLog:
             i += n
         self.width = i
         sl = self.slices
-        self._fast = (sl["qpos"], sl["qvel"], sl["act"] if m.na else None, sl["ctrl"], sl["u"],
+        self.slices["state"] = slice(sl["time"].start, sl["ctrl"].stop)
+        self._fast = (sl["state"], self.state_spec, m, d, sl["u"],
                       sl["controller"] if self.layout.size else None,
-                      sl["extra"] if np.size(extra) else None,
-                      d, d.qpos, d.qvel, d.act, d.ctrl)  # MjData's arrays are fixed views
+                      sl["extra"] if np.size(extra) else None)
         self.block = np.zeros((block_rows, self.width))
         self.rows = 0
-        if hasattr(sim.system, "log_rows"):  # load the block kernel here: forked children share it
-            sim.system.log_rows(self.block[:0], (0, 0, 0, 0), np.zeros((0, 1)), np.zeros(0, dtype=np.int64),
-                                np.zeros(0, dtype=np.int64))
+        # A controller may write its logged state straight into the record (log_into); it must
+        # give what flattening its message gives.
+        self._log_into = getattr(sim.controller, "log_into", None)
+        if self._log_into is not None and self.layout.size:
+            a, b = np.zeros(self.layout.size), np.full(self.layout.size, np.nan)
+            self.layout.flatten(first, a)
+            self._log_into(b)
+            if not np.array_equal(a, b):
+                raise RuntimeError(f"{type(sim.controller).__name__}.log_into disagrees with its state()")
+        if hasattr(sim.system, "prepare_log_writer"):  # compiled code loaded here is shared by the fork
+            sim.system.prepare_log_writer()
         self._error: str | None = None
         ctx = multiprocessing.get_context("fork")
         reader, self._conn = ctx.Pipe(duplex=False)
@@ -168,19 +184,17 @@ class ProcessLog:
 
     # ------------------------------------------------------------ simulation side
     def step(self, t_ns: int, u: np.ndarray, flags: int) -> None:
-        sq, sv, sa, sc, su, sk, se, time_of, qpos, qvel, act, ctrl = self._fast
+        ss, spec, m, d, su, sk, se = self._fast
         r = self.block[self.rows]
         r[0] = t_ns
         r[1] = flags
-        r[2] = time_of.time
-        r[sq] = qpos
-        r[sv] = qvel
-        if sa is not None:
-            r[sa] = act
-        r[sc] = ctrl
+        mujoco.mj_getState(m, d, r[ss], spec)
         r[su] = u
         if sk is not None and not flags & FLAG_NO_CONTROLLER:
-            self.layout.flatten(self.sim._controller_message(), r[sk])
+            if self._log_into is not None:
+                self._log_into(r[sk])
+            else:
+                self.layout.flatten(self.sim._controller_message(), r[sk])
         if se is not None:
             r[se] = self.sim.system.log_extra()
         self.rows += 1
@@ -216,8 +230,12 @@ class ProcessLog:
         return None if self._proc.exitcode == 0 else f"log writer exited with code {self._proc.exitcode}"
 
     def close(self) -> None:
-        """Send what is held, let the child close the file, wait for it. Idempotent."""
-        if self._conn is None and self._proc is None:
+        """Send what is held, let the child close the file, wait until it has. Idempotent.
+
+        Waits for the child's status message (sent once the file is closed), not for the
+        process to exit: its teardown overlaps with what the caller does next (the process is
+        reaped by multiprocessing later)."""
+        if self._proc is None:
             return
         old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
         try:
@@ -226,24 +244,20 @@ class ProcessLog:
             except OSError:
                 pass
             if self._conn is not None:
-                self._conn.close()  # end-of-file: the child writes the summary and exits
+                self._conn.close()  # end-of-file: the child writes the summary and closes
                 self._conn = None
-            self._proc.join()
-            error = None
             try:
-                if self._status.poll(0):
-                    kind, text = self._status.recv()
-                    error = text if kind == "error" else None
-            except (EOFError, OSError):
-                pass
-            if error is None and self._proc.exitcode != 0:
-                error = f"log writer exited with code {self._proc.exitcode}"
-            self._proc = None
+                kind, text = self._status.recv()
+            except (EOFError, OSError):  # the child died without a word
+                self._proc.join()
+                kind, text = "error", f"log writer exited with code {self._proc.exitcode}"
             self._status.close()
+            self._proc.join(timeout=0)
+            self._proc = None
         finally:
             signal.pthread_sigmask(signal.SIG_SETMASK, old)
-        if error is not None:
-            raise OSError(f"{self.path}: {error}")
+        if kind != "ok":
+            raise OSError(f"{self.path}: {text}")
 
 
 # ------------------------------------------------------------------ child side
@@ -254,24 +268,23 @@ def _child_main(sim, log, plan: ProcessLog, reader, writer_end, status, status_r
     status_reader.close()
     mujoco.set_mjcb_passive(None)  # the child only re-derives kinematics: no force callbacks
     mujoco.set_mjcb_control(None)
-    code = 0
+    code, message = 0, ("ok", "")
     try:
         _child_loop(sim, log, plan, reader)
-        status.send(("ok", ""))
     except BaseException as exc:  # noqa: BLE001 - reported to the parent as one line
-        code = 1
-        try:
-            status.send(("error", f"log writer failed: {type(exc).__name__}: {exc}"))
-        except OSError:
-            pass
-    finally:
-        try:
-            log.close()
-        except BaseException:  # noqa: BLE001
-            code = 1
-        sys.stdout.flush()
-        sys.stderr.flush()
-        os._exit(code)
+        code, message = 1, ("error", f"log writer failed: {type(exc).__name__}: {exc}")
+    try:
+        log.close()  # what was written stays readable, also after a failure
+    except BaseException as exc:  # noqa: BLE001
+        if code == 0:
+            code, message = 1, ("error", f"log writer failed to close the file: {type(exc).__name__}: {exc}")
+    try:
+        status.send(message)  # after the close: the parent may read the file now
+    except OSError:
+        pass
+    sys.stdout.flush()
+    sys.stderr.flush()
+    os._exit(code)
 
 
 def _controller_skeleton(layout: _Layout):
@@ -329,7 +342,6 @@ def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
     m, d, system = sim.model, sim.data, sim.system
     s, layout, width = plan.slices, plan.layout, plan.width
     has_extra = s["extra"].stop > s["extra"].start
-    has_act = s["act"].stop > s["act"].start
     final = getattr(system, "log_final", None)
     blocks = None
     if (hasattr(system, "log_rows") and hasattr(system, "log_row_template")
@@ -356,12 +368,7 @@ def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
             r = rows[i]
             i += 1
             t_ns, flags = int(r[0]), int(r[1])
-            d.time = r[2]
-            d.qpos[:] = r[s["qpos"]]
-            d.qvel[:] = r[s["qvel"]]
-            if has_act:
-                d.act[:] = r[s["act"]]
-            d.ctrl[:] = r[s["ctrl"]]
+            mujoco.mj_setState(m, d, r[s["state"]], plan.state_spec)
             mujoco.mj_forward(m, d)
             if has_extra:
                 system.set_log_extra(r[s["extra"]])

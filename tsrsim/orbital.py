@@ -20,9 +20,9 @@ forces are applied here, per body, at its centre of mass:
 
 The forces are evaluated from the state at which the integrator needs them: the
 simulation installs :meth:`OrbitalForces.apply` inside MuJoCo's passive-force callback,
-which runs at every RK4 stage (so RK4 stays fourth order), and writes them into
-``xfrc_applied`` (which MuJoCo accumulates later in the same stage). The velocity of each
-CoM comes from ``cvel`` of the same stage, so the Coriolis term is never stale.
+which runs at every RK4 stage (so RK4 stays fourth order), and adds their generalized
+forces to ``qfrc_passive`` in the same stage (:class:`ExternalForces`). The velocity of
+each CoM comes from ``cvel`` of the same stage, so the Coriolis term is never stale.
 """
 from __future__ import annotations
 
@@ -86,6 +86,46 @@ def _orbital_kernel(consts, bodies, xipos, ximat, cvel, subtree_com, out):  # pr
             out[b, 3] += ximat[b, 0] * t0 + ximat[b, 1] * t1 + ximat[b, 2] * t2
             out[b, 4] += ximat[b, 3] * t0 + ximat[b, 4] * t1 + ximat[b, 5] * t2
             out[b, 5] += ximat[b, 6] * t0 + ximat[b, 7] * t1 + ximat[b, 8] * t2
+
+
+@numba.njit(cache=True)
+def _project_wrenches(parent, root, dof_body, cdof, subtree_com, xipos, wrench, acc, qfrc):  # pragma: no cover - jitted
+    """``qfrc += sum_b J_b^T wrench_b``: body wrenches (force, torque; the force acting at the
+    body's CoM ``xipos``, world axes) as generalized forces, in O(nbody + nv).
+
+    What MuJoCo does with ``xfrc_applied`` (one ``mj_applyFT``, i.e. one Jacobian, per body:
+    O(nbody x depth), the dominant cost for a 20-segment tether), done as its RNE does it:
+    each wrench moved to the CoM of its kinematic tree (``subtree_com[root]``, the point of
+    ``cdof``), summed over subtrees from the leaves (a parent's id is smaller than its
+    children's), then projected on each dof's motion axis ``cdof = (angular, linear)``.
+    ``acc`` (nbody, 6) is scratch.
+    """
+    nb = wrench.shape[0]
+    for b in range(nb):
+        for k in range(6):
+            acc[b, k] = 0.0
+    for b in range(nb - 1, 0, -1):
+        fx, fy, fz = wrench[b, 0], wrench[b, 1], wrench[b, 2]
+        c = root[b]
+        rx = xipos[b, 0] - subtree_com[c, 0]
+        ry = xipos[b, 1] - subtree_com[c, 1]
+        rz = xipos[b, 2] - subtree_com[c, 2]
+        acc[b, 0] += wrench[b, 3] + ry * fz - rz * fy
+        acc[b, 1] += wrench[b, 4] + rz * fx - rx * fz
+        acc[b, 2] += wrench[b, 5] + rx * fy - ry * fx
+        acc[b, 3] += fx
+        acc[b, 4] += fy
+        acc[b, 5] += fz
+        p = parent[b]
+        if p > 0:
+            for k in range(6):
+                acc[p, k] += acc[b, k]
+    for i in range(qfrc.size):
+        b = dof_body[i]
+        s = 0.0
+        for k in range(6):
+            s += cdof[i, k] * acc[b, k]
+        qfrc[i] += s
 
 
 @dataclass(frozen=True)
@@ -168,17 +208,17 @@ def _native_callback():
         @cfunc(types.void(types.voidptr, types.voidptr), nopython=True)
         def passive(m, d):  # pragma: no cover - native
             slots = carray(_ptr(_SLOTS_ADDR), (32,), np.int64)
-            nb = slots[0]
-            xfrc = carray(_ptr(slots[5]), (nb, 6), np.float64)
+            nb, nv = slots[0], slots[18]
+            wrench = carray(_ptr(slots[19]), (nb, 6), np.float64)
             loads = carray(_ptr(slots[8]), (nb, 6), np.float64)
             for b in range(nb):
                 for k in range(6):
-                    xfrc[b, k] = loads[b, k]
+                    wrench[b, k] = loads[b, k]
             _orbital_kernel(
                 carray(_ptr(slots[6]), (5,), np.float64), carray(_ptr(slots[7]), (nb, 6), np.float64),
                 carray(_ptr(slots[1]), (nb, 3), np.float64), carray(_ptr(slots[2]), (nb, 9), np.float64),
                 carray(_ptr(slots[3]), (nb, 6), np.float64), carray(_ptr(slots[4]), (nb, 3), np.float64),
-                xfrc,
+                wrench,
             )
             if slots[9] != 0:  # analytic contact, evaluated at this stage's state
                 npl, ng = slots[10], slots[11]
@@ -192,7 +232,13 @@ def _native_callback():
                 )
                 for b in range(nb):
                     for k in range(6):
-                        xfrc[b, k] += contrib[b, k]
+                        wrench[b, k] += contrib[b, k]
+            _project_wrenches(
+                carray(_ptr(slots[23]), (nb,), np.int64), carray(_ptr(slots[24]), (nb,), np.int64),
+                carray(_ptr(slots[25]), (nv,), np.int64), carray(_ptr(slots[22]), (nv, 6), np.float64),
+                carray(_ptr(slots[4]), (nb, 3), np.float64), carray(_ptr(slots[1]), (nb, 3), np.float64),
+                wrench, carray(_ptr(slots[20]), (nb, 6), np.float64), carray(_ptr(slots[21]), (nv,), np.float64),
+            )
 
         pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(passive.address)
         _native = (passive, pointer)
@@ -200,21 +246,33 @@ def _native_callback():
 
 
 class ExternalForces:
-    """Owner of ``data.xfrc_applied`` during a run, installed as MuJoCo's passive callback.
+    """External body wrenches during a run, installed as MuJoCo's passive callback.
 
-    At every evaluation of the dynamics (every RK4 stage) it writes
-    ``xfrc_applied = loads + orbital(state)``, where ``loads`` (nbody, 6) are external loads
-    held over the physics step (zero unless a contact model or a user sets them). The
-    callback is native code (see ``_native_callback``); ``native=False`` uses a Python
-    callable instead (same numbers; for debugging).
+    At every evaluation of the dynamics (every RK4 stage) it computes, per body,
+    ``wrench = loads + orbital(state) (+ analytic contact)`` (force at the body's CoM, torque;
+    world axes; kept in :attr:`wrench`) and adds their generalized forces to
+    ``qfrc_passive`` with an O(n) subtree accumulation (``_project_wrenches``): the same
+    forces ``xfrc_applied`` would give, without MuJoCo's per-body Jacobian. ``loads``
+    (nbody, 6) are external loads held over the physics step (zero unless a contact model or
+    a user sets them); ``xfrc_applied`` is kept at zero while installed. The callback is
+    native code (see ``_native_callback``); ``native=False`` uses a Python callable that
+    applies the same wrenches with ``mj_applyFT`` (an independent computation; equal to
+    rounding, tests/test_orbital.py).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, orbital: OrbitalForces | None,
                  native: bool = True, contact=None):
+        self.model = model
         self.data = data
         #: an analytic contact model (tsrsim.contact.AnalyticContact) evaluated at every stage
         self.contact = contact
         self.loads = np.zeros((model.nbody, 6))
+        #: the wrenches of the last evaluation (force, torque per body)
+        self.wrench = np.zeros((model.nbody, 6))
+        self._acc = np.zeros((model.nbody, 6))
+        self._tree = (np.ascontiguousarray(model.body_parentid, dtype=np.int64),
+                      np.ascontiguousarray(model.body_rootid, dtype=np.int64),
+                      np.ascontiguousarray(model.dof_bodyid, dtype=np.int64))
         self._xfrc = data.xfrc_applied
         self.orbital = orbital
         self.native = native
@@ -224,18 +282,22 @@ class ExternalForces:
         else:  # every body disabled: the kernel adds nothing
             self._consts = np.zeros(5)
             self._bodies = np.zeros((model.nbody, 6))
-        self._arrays = (data.xipos, data.ximat, data.cvel, data.subtree_com, data.xfrc_applied,
+        self._arrays = (data.xipos, data.ximat, data.cvel, data.subtree_com, self.wrench,
                         self._consts, self._bodies, self.loads)
-        for a in self._arrays:
-            assert a.flags.c_contiguous and a.dtype == np.float64
+        for a in self._arrays + (data.cdof, data.qfrc_passive, self._acc) + self._tree:
+            assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64)
 
     def __call__(self, model, data) -> None:  # the mjcb_passive signature (Python path)
-        self._xfrc[:] = self.loads
+        w = self.wrench
+        w[:] = self.loads
         if self.orbital is not None:
-            self.orbital.add_to(self._xfrc)
+            self.orbital.add_to(w)
         if self.contact is not None:
             self.contact.evaluate()
-            self._xfrc += self.contact.contrib
+            w += self.contact.contrib
+        for b in range(1, model.nbody):
+            if w[b].any():
+                mujoco.mj_applyFT(model, data, w[b, :3], w[b, 3:], data.xipos[b], b, data.qfrc_passive)
 
     @property
     def needed(self) -> bool:
@@ -243,8 +305,8 @@ class ExternalForces:
         return self.orbital is not None or self.contact is not None or bool(self.loads.any())
 
     def __enter__(self):
+        self._xfrc[:] = 0.0  # the wrenches go to qfrc_passive; nothing else may add them twice
         if not self.needed:  # nothing to apply: no call in the integrator's stages
-            self._xfrc[:] = 0.0
             return self
         if mujoco.get_mjcb_passive() is not None:
             raise RuntimeError("another passive-force callback is installed (one run at a time per process)")
@@ -252,6 +314,10 @@ class ExternalForces:
             callback = _native_callback()
             _SLOTS[0] = self.loads.shape[0]
             _SLOTS[1:9] = [a.ctypes.data for a in self._arrays]
+            d = self.data
+            _SLOTS[18] = self.model.nv
+            _SLOTS[19:26] = [self.wrench.ctypes.data, self._acc.ctypes.data, d.qfrc_passive.ctypes.data,
+                             d.cdof.ctypes.data] + [a.ctypes.data for a in self._tree]
             c = self.contact
             if c is not None:
                 arrays = (c._tab, c._ftab, self.data.geom_xpos, self.data.geom_xmat, c.out, c.contrib)

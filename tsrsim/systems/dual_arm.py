@@ -92,10 +92,6 @@ def _c_call(typingctx, fn, a, b, c, d):
     return sig, codegen
 
 
-_NO_ACCELERATION = np.full(len(COORD_NAMES), np.nan)
-_NO_ACCELERATION.flags.writeable = False  # shared by every measurement without accelerations
-
-
 @numba.njit(cache=True)
 def _row_kernel(out, t, u, qpos, qvel, linvel, angmom, cvel, com, kinetic, mass, theta0, index):
     """Fill a log row (DualArmSystem.log_rows): t, q, qd | t, u | P, L, L_z, kinetic
@@ -191,6 +187,7 @@ class DualArmSystem:
         self.model = model
         self.data = mujoco.MjData(model)
         self._measure_qacc = True  # until prepare_measurement() says otherwise
+        self._measure_views = None  # views into MjData's fixed arrays, made at the first measure
         m = model
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ALL_JOINTS]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
@@ -275,12 +272,14 @@ class DualArmSystem:
 
     # ------------------------------------------------------------ measurement
     def measure(self, t: float) -> JointMeasurement:
-        d = self.data
-        return JointMeasurement(
-            t=t, q=d.qpos[self._q_idx].copy(), qd=d.qvel[self._v_idx].copy(),
-            qdd=d.qacc[self._v_idx].copy() if self._measure_qacc else _NO_ACCELERATION,
-            names=COORD_NAMES,
-        )
+        """Joint positions and rates of the 7 controlled coordinates (copies); ``qdd`` the
+        simulator's accelerations if a forward pass ran for them (prepare_measurement), else None."""
+        views = self._measure_views
+        if views is None:
+            d = self.data
+            views = self._measure_views = (d.qpos[self._q_idx], d.qvel[self._v_idx], d.qacc[self._v_idx])
+        q, qd, qdd = views
+        return JointMeasurement(t, q.copy(), qd.copy(), qdd.copy() if self._measure_qacc else None, COORD_NAMES)
 
     def apply(self, command: np.ndarray) -> np.ndarray:
         """Write the actuator command (saturated at the torque limits); returns it."""
@@ -343,6 +342,13 @@ class DualArmSystem:
                              "target_rate": NUM, "base_attitude_error": NUM, "com": [NUM] * 3, "t": NUM}),
         ]
 
+    def prepare_log_writer(self) -> None:
+        """Load the compiled kernels the writer process uses (a fork then shares them)."""
+        _dot(self._Mq, self._Mq)
+        records = np.frombuffer(b"", dtype=np.float64).reshape(0, 1)  # read-only, as the pipe gives them
+        self.log_rows(records, (0, 0, 0, 0), np.zeros((0, 1)), np.zeros(0, dtype=np.int64),
+                      np.zeros(0, dtype=np.int64))
+
     def log_rows(self, rows: np.ndarray, cols, out: np.ndarray, frame_rows: np.ndarray,
                  frame_bodies: np.ndarray):
         """The numbers of :meth:`log_row_template` for a block of writer records (tsrsim.logproc),
@@ -366,7 +372,7 @@ class DualArmSystem:
         """Whether the loop must run a forward pass after the physics steps for this system to
         measure for ``controller``: only for the simulator's exact accelerations (qacc at the
         new state); joint positions and velocities are the state itself. Without it the
-        measured ``qdd`` is NaN (never a stale value)."""
+        measured ``qdd`` is None (never a stale value)."""
         gains = getattr(controller, "gains", None)
         self._measure_qacc = getattr(gains, "acceleration", None) == "exact"
         return self._measure_qacc

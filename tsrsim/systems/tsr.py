@@ -283,6 +283,10 @@ class TSRSystem:
             "penetration_m": dict(zip(PLACE_NAMES, np.asarray(rep.penetration).tolist())),
         })
 
+    def prepare_log_writer(self) -> None:
+        """Load the compiled code the writer process's log_step uses (a fork then shares it)."""
+        tm.tether_coordinates(self.model, self.data)
+
     def log_extra(self) -> np.ndarray:
         """What :meth:`log_step` shows beyond the MuJoCo state, as floats (for the writer
         process, tsrsim.logproc): the unwrapped target yaw and the last contact report's
