@@ -40,7 +40,7 @@ FLAG_FRAMES = 1        # write the frame transforms of this step
 FLAG_NO_CONTROLLER = 2  # no controller message (the final state: the controller did not see it)
 FLAG_FINAL = 4          # the run's last record: then the system's log_final
 
-_BLOCK_ROWS = 128
+_BLOCK_ROWS = 64  # records per pipe message: the writer's lag behind the simulation
 
 
 def fork_available() -> bool:
@@ -123,9 +123,10 @@ class InlineLog:
 class ProcessLog:
     """Hands the records to a forked writer process (see the module docstring).
 
-    ``log`` is the opened :class:`tsrsim.mcaplog.LogWriter` (header, metadata, attachments and
-    channels already written, so a bad path fails here, in the simulation's process); after
-    the fork the child owns it and this process only closes its copy of the descriptor.
+    ``log`` is the created :class:`tsrsim.mcaplog.LogWriter` (so a bad path fails here, in
+    the simulation's process); after the fork the child owns it, writes its header
+    (metadata, attachments, channels; while the simulation already runs) and this process
+    only closes its copy of the descriptor.
     """
 
     def __init__(self, sim, log, block_rows: int = _BLOCK_ROWS):
@@ -270,6 +271,7 @@ def _child_main(sim, log, plan: ProcessLog, reader, writer_end, status, status_r
     mujoco.set_mjcb_control(None)
     code, message = 0, ("ok", "")
     try:
+        sim._write_header(log)
         _child_loop(sim, log, plan, reader)
     except BaseException as exc:  # noqa: BLE001 - reported to the parent as one line
         code, message = 1, ("error", f"log writer failed: {type(exc).__name__}: {exc}")

@@ -206,7 +206,8 @@ class Scenario:
         return to_data(self)
 
     def to_yaml(self) -> str:
-        return yaml.safe_dump(self.to_data(), sort_keys=False)
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml when present: the same text, 4x faster
+        return yaml.dump(self.to_data(), Dumper=dumper, sort_keys=False)
 
 
 def _deep_merge(base: dict, over: dict) -> dict:

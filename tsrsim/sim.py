@@ -114,10 +114,21 @@ class Simulation:
 
     # -------------------------------------------------------------- logging
     def _open_log(self, path: Path):
+        """Create the log file (a bad path fails here) and write its header."""
+        log = self._create_log(path)
+        self._write_header(log)
+        return log
+
+    def _create_log(self, path: Path):
+        from tsrsim import mcaplog
+
+        return mcaplog.LogWriter(path, chunk_size=self.scenario.log.chunk_size_bytes)
+
+    def _write_header(self, log) -> None:
+        """Metadata, attachments (scenario, model XML and binary), channels, the scene."""
         from tsrsim import mcaplog
 
         sc = self.scenario
-        log = mcaplog.LogWriter(path, chunk_size=sc.log.chunk_size_bytes)
         vers = versions()
         log.add_metadata("tsrsim", {
             **{f"version.{k}": v for k, v in vers.items()},
@@ -145,7 +156,6 @@ class Simulation:
         if self.controller.state():
             self._ch_ctrl = log.channel("/controller/state", "tsrsim.ControllerState", CONTROLLER_STATE_SCHEMA)
         log.write(self._ch_scene, 0, self._frames.scene_update({"sec": mcaplog.RUN_EPOCH_NS // 10**9, "nsec": 0}))
-        return log
 
     def _controller_message(self):
         from tsrsim.logproc import controller_message
@@ -231,9 +241,10 @@ class Simulation:
                 if log_path is not None:
                     log_path = Path(log_path)
                     log_path.parent.mkdir(parents=True, exist_ok=True)
-                    opened = self._open_log(log_path)
-                    log = (logproc.ProcessLog(self, opened) if writer == "process"
-                           else logproc.InlineLog(self, opened))
+                    if writer == "process":  # the child writes the header, in parallel
+                        log = logproc.ProcessLog(self, self._create_log(log_path))
+                    else:
+                        log = logproc.InlineLog(self, self._open_log(log_path))
                 dt_ns = int(round(sc.control.period_s * 1e9))
                 # The forward pass after the physics steps serves the measurement and the inline
                 # log; a system may say its measurement needs none (the writer process derives

@@ -58,6 +58,14 @@ def _as_slice(idx: np.ndarray):
     return idx
 
 
+def _measurement(t, q, qd, qdd) -> JointMeasurement:
+    """A JointMeasurement without the frozen dataclass's per-field object.__setattr__ (the
+    same object: its fields in __dict__; ~0.5 us less per control step)."""
+    m = object.__new__(JointMeasurement)
+    m.__dict__.update(t=t, q=q, qd=qd, qdd=qdd, names=COORD_NAMES)
+    return m
+
+
 @numba.njit(cache=True)
 def _dot(a, b):
     """Sum of a_i b_i in index order (one summation order for every log path; BLAS may differ)."""
@@ -188,6 +196,7 @@ class DualArmSystem:
         self.data = mujoco.MjData(model)
         self._measure_qacc = True  # until prepare_measurement() says otherwise
         self._measure_views = None  # views into MjData's fixed arrays, made at the first measure
+        self._ctrl_view = None
         m = model
         jid = [mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_JOINT, n) for n in ALL_JOINTS]
         self._qadr = np.array([m.jnt_qposadr[j] for j in jid])
@@ -279,16 +288,22 @@ class DualArmSystem:
             d = self.data
             views = self._measure_views = (d.qpos[self._q_idx], d.qvel[self._v_idx], d.qacc[self._v_idx])
         q, qd, qdd = views
-        return JointMeasurement(t, q.copy(), qd.copy(), qdd.copy() if self._measure_qacc else None, COORD_NAMES)
+        return _measurement(t, q.copy(), qd.copy(), qdd.copy() if self._measure_qacc else None)
 
     def apply(self, command: np.ndarray) -> np.ndarray:
         """Write the actuator command (saturated at the torque limits); returns it."""
-        u = np.asarray(command, dtype=float)
+        u = command if type(command) is np.ndarray and command.dtype == np.float64 else np.asarray(command, dtype=float)
         if u.shape != (len(ACTUATOR_NAMES),):
             raise ValueError(f"command: expected shape ({len(ACTUATOR_NAMES)},), got {u.shape}")
         if self._limited:
             u = np.clip(u, -self.torque_limit, self.torque_limit)
-        self.data.ctrl[self._act] = u
+        ctrl = self._ctrl_view
+        if ctrl is None:
+            if not isinstance(self._act, slice):  # an index array would give a copy
+                self.data.ctrl[self._act] = u
+                return u
+            ctrl = self._ctrl_view = self.data.ctrl[self._act]  # a view of MjData's ctrl
+        ctrl[...] = u
         return u
 
     def diagnostics(self) -> dict:
