@@ -167,11 +167,6 @@ class ContactReport:
         }
 
 
-def _wrench_about(force_O: np.ndarray, point_O: np.ndarray, ref: np.ndarray) -> np.ndarray:
-    r = point_O - ref
-    return np.column_stack([force_O[:, 0], force_O[:, 1], r[:, 0] * force_O[:, 1] - r[:, 1] * force_O[:, 0]])
-
-
 def _name2id(model, objtype, name: str, what: str) -> int:
     i = mujoco.mj_name2id(model, objtype, name)
     if i < 0:
