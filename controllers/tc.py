@@ -783,9 +783,17 @@ def split_params(params: Mapping[str, Any], gains_cls) -> tuple[dict, dict, dict
 
 
 def build_parts(context: ControllerContext, gains_cls, controller: str):
-    """Gains, nominal model, h, impedance filter and allocator of a capture law from ``context``."""
+    """Gains, nominal model, h, impedance filter and allocator of a capture law from ``context``.
+
+    The allocator's tension floor: ``params["T_min"]`` if given, else
+    ``context.extra["tension_min_N"]`` (the scenario's ``tsr.actuators.tension_min_N``, which the
+    TSR system passes there), else the :class:`AllocatorLimits` default."""
     check_tsr_context(context, controller)
     g, imp, lim = split_params(context.params, gains_cls)
+    if "T_min" not in lim:  # the scenario's floor (tsr.actuators.tension_min_N); params win
+        t_min = (context.extra or {}).get("tension_min_N")
+        if t_min is not None:
+            lim["T_min"] = t_min
     gains = gains_cls.from_params(g)
     nominal, h = nominal_from_context(context)
     impedance = ImpedanceFilter(ImpedanceGains.from_params(imp), context.control_dt, N_PLACES)

@@ -7,7 +7,7 @@ and the free response runs, logs and replays exactly.
 
 Caging: ARTC with the analytic contact ends with the handle caged. TC (which never reaches
 the handle) and ARTC with MuJoCo's contact do not (docs/results.md gives the measured
-outcome); those are kept as strict expected failures, which fail loudly (XPASS) once they
+outcome, docs/decisions.md "Why TC does not reach the handle" the causes); those are kept as strict expected failures, which fail loudly (XPASS) once they
 capture, so the results and this note get updated.
 """
 from __future__ import annotations

@@ -381,3 +381,46 @@ def test_registry_builds_and_steps(name):
         controllers.make(name, context(extra={"nominal": {"mass": 25.0}}))
     default = controllers.make(name, context(extra={}))  # SPEC values when extra is empty
     assert default.nominal == NOMINAL and np.array_equal(default.h, H)
+
+
+@pytest.mark.parametrize("name", ["tc", "artc"])
+def test_scenario_tension_floor_reaches_the_allocator(name):
+    """The TSR system passes tsr.actuators.tension_min_N as context.extra["tension_min_N"];
+    it sets the allocator's T_min unless the controller params give T_min."""
+    ctrl = controllers.make(name, context(extra={**EXTRA, "tension_min_N": 0.25}))
+    assert ctrl.allocator.limits.T_min == 0.25
+    assert ctrl.step(0.0, measurement(0.0, X0))[0] >= 0.25
+    assert controllers.make(name, context({"T_min": 2.0}, extra={**EXTRA, "tension_min_N": 0.25})
+                            ).allocator.limits.T_min == 2.0
+    assert controllers.make(name, context()).allocator.limits.T_min == AllocatorLimits().T_min
+
+
+def _slow_mode_r_l(p: TSRParams, K, r0) -> float:
+    """Closed form (exact model, constant M_s): ``M_s r' = -diag(K) r`` on the (l, psi) block at
+    the SPEC 1.2 start pose (psi = alpha: d_b across the tether, M_s13 = -m d_perp); the r_l part
+    of r0's projection on the slow eigenvector of M_s^-1 K."""
+    M = mass_matrix(np.array((198.25, math.pi / 2, math.pi / 2)), p)[np.ix_((0, 2), (0, 2))]
+    lam, V = np.linalg.eig(np.linalg.solve(M, np.diag(K)))
+    c = np.linalg.solve(V, r0)
+    i = int(np.argmin(lam))
+    return float(c[i] * V[0, i]), float(lam[i])
+
+
+def test_psi_slew_leaves_the_length_error_in_the_slow_mode():
+    """Why e_l sits near +0.2 m early in the capture runs (docs/decisions.md, "Why TC does not
+    reach the handle"): with an EXACT model (plant = nominal), no contact and a static handle,
+    the 90 deg initial yaw error alone leaves r_l = e_l' + 2 e_l near 0.4 m/s. The psi feedback
+    K_3 r_psi acts on l through M_s13 = -m d_perp, and r_l then decays at the slow rate of
+    M_s^-1 K (0.010 1/s on the nominal model with the seed's K = 0.3 on l and psi). From psi(0) = 0 it does not
+    happen."""
+    x90 = X0.copy()
+    x90[2] = math.pi / 2
+    _, xs, rs, _ = simulate(controllers.make("tc", context()), NOMINAL, 10.0, x0=x90)
+    e_l = XI_REF[0] - xs[:, 0]
+    r_psi0 = -(math.pi / 2 + X0[5])  # e_psi' + Lambda_psi e_psi at t = 0
+    amp, rate = _slow_mode_r_l(NOMINAL, (0.3, 0.3), np.array((0.0, r_psi0)))
+    assert 0.008 < rate < 0.015  # 0.0103 1/s: 97 s
+    assert 0.35 < amp < 0.50 and rs[-1, 0] == pytest.approx(amp, rel=0.1)  # 0.435 vs 0.418 at 10 s
+    assert 0.15 < e_l[-1] < 0.25 and e_l[-1] == pytest.approx(rs[-1, 0] / 2.0, rel=0.05)
+    _, xs0, _, _ = simulate(controllers.make("tc", context()), NOMINAL, 10.0)
+    assert abs(XI_REF[0] - xs0[-1, 0]) < 2e-3
