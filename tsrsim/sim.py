@@ -8,6 +8,10 @@
 Each control period: measure -> controller.step -> actuators (saturated) -> ``substeps``
 physics steps (orbital forces evaluated inside MuJoCo's passive callback at every
 integrator stage) -> forward pass at the new state -> divergence check -> log.
+
+A system may offer a compiled loop that does the same, block by block
+(``system.native_loop``, e.g. :mod:`tsrsim.systems.dual_arm_loop`); ``run(loop="python")``
+forces the Python loop (both write the same bytes, ``tests/test_native_loop.py``).
 """
 from __future__ import annotations
 
@@ -43,6 +47,48 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
+
+
+class _DeferredSignals:
+    """Within the block, SIGINT / SIGTERM with a Python handler only set a flag; ``deliver()``
+    (at a safe point) and the block's normal end call that handler (KeyboardInterrupt,
+    mcaplog.Terminated). Python runs signal handlers between any two bytecodes of the main
+    thread whichever thread received the signal, so blocking signals would not do. Outside
+    the main thread (no handlers can be set there) nothing is deferred."""
+
+    def __init__(self):
+        self.pending = None
+        self._old = {}
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    self._old[sig] = handler
+                    signal.signal(sig, self._hold)
+        return self
+
+    def _hold(self, signum, frame) -> None:
+        if self.pending is None:
+            self.pending = signum
+
+    def deliver(self) -> None:
+        if self.pending is not None:
+            signum, self.pending = self.pending, None
+            self._old[signum](signum, None)
+
+    def __exit__(self, exc_type, *exc):
+        import signal
+
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        if exc_type is None:
+            self.deliver()
+        return False
 
 
 @dataclass
@@ -185,12 +231,65 @@ class Simulation:
             bad = [n for n, v in zip(self._state_names(), self.system.state_vector()) if not np.isfinite(v)]
             raise SimulationError(t_expected, bad[0] if bad else "state", "non-finite value")
 
+    def _native_runner(self, log, forward: bool, record_states: bool, plain: bool, **timing):
+        """The system's compiled block loop for this run (``system.native_loop``), or None:
+        only where it does what the Python loop does (no forward pass after the physics steps,
+        no recorded states, no system step / before_control hooks, the writer process or no log)."""
+        from tsrsim import logproc
+
+        hook = getattr(self.system, "native_loop", None)
+        if hook is None or forward or record_states or not plain:
+            return None
+        if log is not None and not isinstance(log, logproc.ProcessLog):
+            return None
+        return hook(self.controller, log, **timing)
+
+    def _run_native(self, runner, log, n_steps: int, period: float, progress, progress_every: int,
+                    duration: float, u):
+        """The control steps through ``runner``, in blocks of the writer's block size (each
+        sent when full), stopping where the Python loop calls ``progress``; the Python handlers
+        of SIGINT / SIGTERM are deferred to the end of a block (:class:`_DeferredSignals`), so
+        an interruption comes between blocks with the log and the step count consistent.
+        Returns the last applied command (the Python loop's ``u``); raises what that loop
+        raises (SimulationError on divergence, the controller's errors). The step index the
+        Python loop's ``k`` would hold is kept in ``self._native_k``, also on an exception."""
+        from tsrsim import logproc
+
+        block = log.block.shape[0] if log is not None else logproc._BLOCK_ROWS
+        self._native_k = k_next = code = 0
+        with _DeferredSignals() as signals:
+            while k_next < n_steps:
+                stop = min(n_steps, k_next + block - (log.rows if log is not None else 0))
+                if progress is not None:  # the Python loop calls progress after step k % every == 0
+                    stop = min(stop, -(-k_next // progress_every) * progress_every + 1)
+                done, code = runner.run(k_next, stop - k_next)
+                if done:
+                    u = runner.u
+                    k_next += done
+                    self._native_k = k_next - 1
+                if log is not None and log.rows == block:
+                    log._send()
+                if code:
+                    break
+                signals.deliver()  # a safe point: raises KeyboardInterrupt / Terminated if one came
+                if progress is not None and self._native_k % progress_every == 0:
+                    progress(k_next * period, duration)
+            if code:
+                if code == runner.DIVERGED:
+                    self._check(k_next * period)  # raises the Python loop's SimulationError
+                    raise RuntimeError(f"native loop: divergence reported at t = {k_next * period!r} "
+                                       "but the data's time did not go back")
+                self._native_k = k_next
+                self.controller._raise_kernel_error(code, k_next * period)
+        return u
+
     def _state_names(self):
         names = getattr(self.system, "state_names", None)
         return names if names is not None else [f"x{i}" for i in range(self.system.state_vector().size)]
 
     def run(self, log_path: str | Path | None = None, *, duration: float | None = None,
-            progress=None, record_states: bool = False, writer: str = "auto") -> RunResult:
+            progress=None, record_states: bool = False, writer: str = "auto",
+            loop: str = "auto") -> RunResult:
         """Run from the initial state; log to ``log_path`` (MCAP) if given.
 
         Args:
@@ -201,6 +300,10 @@ class Simulation:
           writer: ``"process"`` (a forked writer process encodes the log, see
             :mod:`tsrsim.logproc`), ``"inline"`` (this process), or ``"auto"`` (process where
             ``fork`` exists). Both write the same bytes.
+          loop: ``"auto"`` (the system's compiled block loop where it offers one for this
+            controller and writer, see :meth:`_native_runner`; else the Python loop),
+            ``"python"`` (always the Python loop) or ``"native"`` (the compiled loop;
+            ValueError if unavailable). Both loops give the same log bytes and states.
 
         Raises nothing for divergence or interruption: the result's ``status`` says, and the
         log is finalised up to that point. (The CLI turns them into exit codes.)
@@ -209,6 +312,8 @@ class Simulation:
 
         if writer not in ("auto", "process", "inline"):
             raise ValueError(f"writer: expected 'auto', 'process' or 'inline', got {writer!r}")
+        if loop not in ("auto", "python", "native"):
+            raise ValueError(f"loop: expected 'auto', 'python' or 'native', got {loop!r}")
         if writer == "auto":
             writer = "process" if logproc.fork_available() else "inline"
         sc = self.scenario
@@ -259,7 +364,19 @@ class Simulation:
                 frames_flag = logproc.FLAG_FRAMES
                 mj_step, mj_forward = mujoco.mj_step, mujoco.mj_forward
                 native_step = getattr(system, "step", None) is None
-                for k in range(n_steps):
+                runner = None
+                if loop != "python":
+                    runner = self._native_runner(log, forward, states is not None, before is None and native_step,
+                                                 period=period, dt_ns=dt_ns, frame_every=frame_every,
+                                                 substeps=substeps)
+                    if runner is None and loop == "native":
+                        raise ValueError("loop='native': this system, controller or writer has no native loop")
+                if runner is not None:
+                    try:
+                        u = self._run_native(runner, log, n_steps, period, progress, progress_every, duration, u)
+                    finally:
+                        k = self._native_k  # as the Python loop leaves it, also on an exception
+                for k in range(n_steps if runner is None else 0):
                     t = k * period
                     if before is not None:
                         before(t)

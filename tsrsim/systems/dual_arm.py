@@ -363,6 +363,20 @@ class DualArmSystem:
         records = np.frombuffer(b"", dtype=np.float64).reshape(0, 1)  # read-only, as the pipe gives them
         self.log_rows(records, (0, 0, 0, 0), np.zeros((0, 1)), np.zeros(0, dtype=np.int64),
                       np.zeros(0, dtype=np.int64))
+        from tsrsim.systems import dual_arm_loop
+
+        dual_arm_loop.warm_up()  # the simulation's native loop (tsrsim.systems.dual_arm_loop)
+
+    def native_loop(self, controller, log, *, period: float, dt_ns: int, frame_every: int, substeps: int):
+        """A compiled runner of blocks of control steps doing what ``Simulation.run``'s Python
+        loop does (:class:`tsrsim.systems.dual_arm_loop.NativeLoop`), or None where it cannot:
+        another controller, exact accelerations, a custom desired motion, another log writer."""
+        from tsrsim.systems import dual_arm_loop
+
+        if self._measure_qacc:  # the measurement needs a forward pass (prepare_measurement)
+            return None
+        return dual_arm_loop.NativeLoop.create(self, controller, log, period=period, dt_ns=dt_ns,
+                                               frame_every=frame_every, substeps=substeps)
 
     def log_rows(self, rows: np.ndarray, cols, out: np.ndarray, frame_rows: np.ndarray,
                  frame_bodies: np.ndarray):
