@@ -5,10 +5,13 @@ the capture attitude). What holds and is checked: the run completes, the reel te
 negative, both contact models report the 7 places in one format,
 and the free response runs, logs and replays exactly.
 
-Caging: ARTC with the analytic contact ends with the handle caged. TC (which never reaches
-the handle) and ARTC with MuJoCo's contact do not (docs/results.md gives the measured
-outcome, docs/decisions.md "Why TC does not reach the handle" the causes); those are kept as strict expected failures, which fail loudly (XPASS) once they
-capture, so the results and this note get updated.
+Caging: no run ends with the handle caged. TC never reaches the handle; ARTC brings it to
+the fingers but, with a solid gripper (the palm block runs back through the gripper body, in
+both contact models), it is not caged at the end (docs/results.md gives the measured outcome,
+docs/decisions.md "Why TC does not reach the handle" the causes). An earlier "caged" ARTC run
+with the analytic contact came from the handle passing behind a 20 mm palm plate (no gripper
+body) and switching the face on at depth. The four runs are kept as strict expected failures,
+which fail loudly (XPASS) once one captures, so the results and this note get updated.
 """
 from __future__ import annotations
 
@@ -51,20 +54,10 @@ def test_contact_forces_reported_for_every_place(capture):
     assert m["impulse_total_Ns"] >= 0.0 and all(v >= 0 for v in m["contact_count"].values())
 
 
-def test_artc_analytic_cages_the_handle(capture):
-    """ARTC with the analytic contact ends with the handle caged (the seed's claim)."""
-    path, _, m = capture
-    if path.stem != "artc_analytic":
-        pytest.skip("checked for ARTC + analytic contact; the other three: test_handle_not_caged_yet")
-    assert m["captured"], m["capture_detail"]
-
-
-@pytest.mark.xfail(strict=True, reason="non-reproduction: TC never reaches the handle, and ARTC with MuJoCo's "
-                                       "contact does not end caged (docs/results.md, capture section)")
+@pytest.mark.xfail(strict=True, reason="non-reproduction: TC never reaches the handle; ARTC reaches it but does "
+                                       "not end with it caged (docs/results.md, capture section)")
 def test_handle_not_caged_yet(capture):
-    path, _, m = capture
-    if path.stem == "artc_analytic":
-        pytest.xfail("caged: checked by test_artc_analytic_cages_the_handle")
+    _, _, m = capture
     assert m["captured"], m["capture_detail"]
 
 

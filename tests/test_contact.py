@@ -240,11 +240,39 @@ def test_analytic_front_plane():
     # handle parallel to the face: loaded at the middle of the line contact
     np.testing.assert_allclose(rep.point_O[i], [HANDLE_XY[0], HANDLE_XY[1] - R_T - 0.5 * delta, 0.0], atol=1e-12)
 
-    # the handle beside the face: no contact, however deep the infinite plane would be
-    m, d, places = _compiled(_scene(palm_y=R_T + delta, palm_x=PALM_HALF[0] + 0.01))
+    # the handle beside the face by more than its radius: no contact, however deep the
+    # infinite plane would be
+    m, d, places = _compiled(_scene(palm_y=R_T + delta, palm_x=PALM_HALF[0] + R_T + 0.01))
     contact = AnalyticContact(m, d, places, "handle", k_g=K_G)
     assert not contact.report(m, d).active.any()
     assert np.isnan(contact.delta[0])
+
+
+def test_analytic_front_plane_edge_and_side_wall():
+    """Beside the face, within r_t, the palm block's rounded edge and side wall touch the
+    handle: delta = distance from the axis to the block - r_t, n from the block to the axis.
+    A lateral approach below the face level ramps up from zero (no switch-on at depth)."""
+    # in front of the face level, 10 mm beside its edge: the edge (a line) is the contact
+    gap, beside = R_T - 0.002, 0.01
+    m, d, places = _compiled(_scene(palm_y=gap, palm_x=PALM_HALF[0] + beside))
+    rep = AnalyticContact(m, d, places, "handle", k_g=K_G).report(m, d)
+    dist = math.hypot(beside, gap)
+    n = np.array([-beside, gap, 0.0]) / dist  # from the edge to the axis (the palm is at +x)
+    assert rep.active[0]
+    assert rep.penetration[0] == pytest.approx(R_T - dist, rel=1e-12)
+    np.testing.assert_allclose(rep.force_O[0], K_G * (R_T - dist) * n, atol=1e-12)
+    # below the face level (inside the block's depth), beside its side wall: lateral push,
+    # growing linearly from zero at one radius
+    forces = []
+    for beside in (R_T + 0.001, 0.04, 0.02, 0.001):
+        m, d, places = _compiled(_scene(palm_y=-0.01, palm_x=PALM_HALF[0] + beside))
+        rep = AnalyticContact(m, d, places, "handle", k_g=K_G).report(m, d)
+        forces.append(rep.force_O[0].copy())
+        if beside > R_T:
+            assert not rep.active[0]
+        else:
+            np.testing.assert_allclose(rep.force_O[0], [-K_G * (R_T - beside), 0.0, 0.0], atol=1e-12)
+    assert forces[0][0] == 0.0 and forces[1][0] > -6.0  # no jump on arrival
 
 
 def test_analytic_front_plane_tilted():

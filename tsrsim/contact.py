@@ -20,7 +20,13 @@ damping that opposes the approach (``-k_c deltadot`` with this sign). A penalty 
 pulls: when the damping term would make the total tensile it is clipped to zero. For the
 front plane ``delta`` is the signed distance from the plane to the deepest point of the
 handle axis (over the part of the axis that lies over the face) minus ``r_t``; ``n`` is
-the plane's outward normal (``deltadot`` is taken at the contact point). The contact
+the plane's outward normal (``deltadot`` is taken at the contact point). Within ``r_t``
+beside the face the palm block's edges and side walls are part of the place: where the
+handle axis is beside the face (or inside the block nearer a side wall than the face),
+``delta`` is the distance from the deeper axis end to the block (the box behind the face,
+``max_depth`` thick, its back face included) minus ``r_t`` and ``n`` points from the block
+to the axis, so a handle arriving from the side or from behind is pushed off from zero
+penetration instead of meeting the face's full depth at once. The contact
 point is midway between the two surfaces along ``n``; for the plane it is placed along
 the axis at the centroid of the (linear) penetration profile, so a handle lying parallel
 to the plane is pushed at the middle of the line contact and the point moves
@@ -88,8 +94,10 @@ class PlaneFace:
 
     The face is ``{x_G : n_G . x_G = offset_m}`` with outward normal ``n_G`` (pointing from
     the gripper toward the target), bounded to ``|t1 . x_G| <= e1, |t2 . x_G| <= e2``.
-    A handle-axis point counts only if it lies over the face and is not deeper than
-    ``max_depth_m`` behind it (so a handle behind the gripper is not pulled through).
+    A handle-axis point counts if it lies over the face (widened by the handle radius: the
+    block's edges and side walls, see the module docstring) and not farther than
+    ``max_depth_m`` + the handle radius behind it: the block behind the face, ``max_depth_m``
+    thick, pushes a handle beside or behind it away (it is never pulled through).
     ``None`` values are taken from a box geom whose face is axis-aligned: offset = the
     half-size along ``n_G``, extents = the other two half-sizes, max depth = the box's
     thickness. ``np.inf`` extents make the face unbounded.
@@ -339,35 +347,79 @@ def _analytic_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, 
             u11 = ftab[i, 10] * x1[0] + ftab[i, 11] * x1[1] + ftab[i, 12] * x1[2]
             u20 = ftab[i, 13] * x0[0] + ftab[i, 14] * x0[1] + ftab[i, 15] * x0[2]
             u21 = ftab[i, 13] * x1[0] + ftab[i, 14] * x1[1] + ftab[i, 15] * x1[2]
+            e1, e2 = ftab[i, 16], ftab[i, 17]
             lo, hi = 0.0, 1.0
-            lo, hi = _clip(lo, hi, u10, u11, ftab[i, 16])
-            lo, hi = _clip(lo, hi, -u10, -u11, ftab[i, 16])
-            lo, hi = _clip(lo, hi, u20, u21, ftab[i, 17])
-            lo, hi = _clip(lo, hi, -u20, -u21, ftab[i, 17])
-            lo, hi = _clip(lo, hi, -sd0, -sd1, ftab[i, 18])
+            # Over the face widened by r_t: beside the face the palm block's rounded edges and
+            # side walls touch the handle (a lateral approach ramps up from zero instead of
+            # switching on at the depth where the axis first passes over the face).
+            lo, hi = _clip(lo, hi, u10, u11, e1 + r_t)
+            lo, hi = _clip(lo, hi, -u10, -u11, e1 + r_t)
+            lo, hi = _clip(lo, hi, u20, u21, e2 + r_t)
+            lo, hi = _clip(lo, hi, -u20, -u21, e2 + r_t)
+            thick = ftab[i, 18]
+            lo, hi = _clip(lo, hi, -sd0, -sd1, thick + r_t)
             if lo > hi:  # the axis does not pass over the face
                 out[i, 1] = np.nan
                 out[i, 2] = np.nan
                 continue
-            e_lo = r_t - (sd0 + lo * (sd1 - sd0))  # penetration at the ends of the clipped axis
-            e_hi = r_t - (sd0 + hi * (sd1 - sd0))
-            delta = -max(e_lo, e_hi)
-            # centroid of the positive part of the linear penetration profile on [lo, hi]
-            if e_lo > 0.0 and e_hi > 0.0:
-                tau = (e_lo + 2.0 * e_hi) / (3.0 * (e_lo + e_hi))
-            elif e_lo > 0.0:
-                tau = e_lo / (e_lo - e_hi) / 3.0
-            elif e_hi > 0.0:
-                tau0 = -e_lo / (e_hi - e_lo)
-                tau = tau0 + (1.0 - tau0) * 2.0 / 3.0
+            ua1, ub1 = u10 + lo * (u11 - u10), u10 + hi * (u11 - u10)
+            ua2, ub2 = u20 + lo * (u21 - u20), u20 + hi * (u21 - u20)
+            sda, sdb = sd0 + lo * (sd1 - sd0), sd0 + hi * (sd1 - sd0)
+            side_gap = min(e1 - max(abs(ua1), abs(ub1)), e2 - max(abs(ua2), abs(ub2)))
+            if side_gap >= 0.0 and min(sda, sdb) >= -min(side_gap, 0.5 * thick):
+                # The axis over the face itself, the face nearer than the block's sides.
+                e_lo = r_t - sda  # penetration at the ends of the clipped axis
+                e_hi = r_t - sdb
+                delta = -max(e_lo, e_hi)
+                # centroid of the positive part of the linear penetration profile on [lo, hi]
+                if e_lo > 0.0 and e_hi > 0.0:
+                    tau = (e_lo + 2.0 * e_hi) / (3.0 * (e_lo + e_hi))
+                elif e_lo > 0.0:
+                    tau = e_lo / (e_lo - e_hi) / 3.0
+                elif e_hi > 0.0:
+                    tau0 = -e_lo / (e_hi - e_lo)
+                    tau = tau0 + (1.0 - tau0) * 2.0 / 3.0
+                else:
+                    tau = 0.5
+                lam = lo + tau * (hi - lo)
+                sd = sd0 + lam * (sd1 - sd0)
+                nx = R[0] * nGx + R[1] * nGy + R[2] * nGz
+                ny = R[3] * nGx + R[4] * nGy + R[5] * nGz
+                nz = R[6] * nGx + R[7] * nGy + R[8] * nGz
+                back = -0.5 * (r_t + sd)  # from the axis point to midway between the surfaces
             else:
-                tau = 0.5
-            lam = lo + tau * (hi - lo)
-            sd = sd0 + lam * (sd1 - sd0)
-            nx = R[0] * nGx + R[1] * nGy + R[2] * nGz
-            ny = R[3] * nGx + R[4] * nGy + R[5] * nGz
-            nz = R[6] * nGx + R[7] * nGy + R[8] * nGz
-            back = -0.5 * (r_t + sd)  # from the axis point to midway between the surfaces
+                # The deeper end of the clipped axis against the palm block (the box behind the
+                # face, ``max_depth`` thick): the distance from the axis point to the block
+                # (negative inside: to its nearest face), n from the block to the axis.
+                best, lam, b1, b2, bn, dist_s = -np.inf, 0.0, 0.0, 0.0, 1.0, 0.0
+                for lam_e in (lo, hi):
+                    w1 = u10 + lam_e * (u11 - u10)
+                    w2 = u20 + lam_e * (u21 - u20)
+                    wn = sd0 + lam_e * (sd1 - sd0)
+                    v1 = w1 - min(max(w1, -e1), e1)
+                    v2 = w2 - min(max(w2, -e2), e2)
+                    vn = wn - min(max(wn, -thick), 0.0)
+                    de = np.sqrt(v1 * v1 + v2 * v2 + vn * vn)
+                    if de > 1e-12:  # outside the block
+                        c1, c2, cn = v1 / de, v2 / de, vn / de
+                    else:  # inside: the nearest of its faces (front, back, sides)
+                        de, c1, c2, cn = wn, 0.0, 0.0, 1.0
+                        if thick + wn < -de:
+                            de, cn = -(thick + wn), -1.0
+                        if e1 - abs(w1) < -de:
+                            de, c1, cn = -(e1 - abs(w1)), (1.0 if w1 >= 0.0 else -1.0), 0.0
+                        if e2 - abs(w2) < -de:
+                            de, c1, c2, cn = -(e2 - abs(w2)), 0.0, (1.0 if w2 >= 0.0 else -1.0), 0.0
+                    if r_t - de > best:
+                        best, lam, b1, b2, bn, dist_s = r_t - de, lam_e, c1, c2, cn, de
+                delta = -best
+                vx = bn * nGx + b1 * ftab[i, 10] + b2 * ftab[i, 13]
+                vy = bn * nGy + b1 * ftab[i, 11] + b2 * ftab[i, 14]
+                vz = bn * nGz + b1 * ftab[i, 12] + b2 * ftab[i, 15]
+                nx = R[0] * vx + R[1] * vy + R[2] * vz
+                ny = R[3] * vx + R[4] * vy + R[5] * vz
+                nz = R[6] * vx + R[7] * vy + R[8] * vz
+                back = -0.5 * (r_t + dist_s)
             px, py, pz = h0x + lam * hdx + back * nx, h0y + lam * hdy + back * ny, h0z + lam * hdz + back * nz
         vg = _point_velocity(cvel, subtree_com, gb, gr, px, py, pz)
         vt = _point_velocity(cvel, subtree_com, hb, hr, px, py, pz)

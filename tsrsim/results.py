@@ -61,7 +61,7 @@ def _fmt(v, spec=".3g") -> str:
     if isinstance(v, float):
         if not math.isfinite(v):
             return "nan"
-        return format(v, spec)
+        return format(v + 0.0, spec)  # + 0.0: -0.0 prints as 0
     return str(v)
 
 
@@ -297,11 +297,14 @@ def _capture_sentences(rows) -> list[str]:
                    f"({a.get('capture_detail', '')}); TC {'caged' if t.get('captured') else 'not caged'} "
                    f"({t.get('capture_detail', '')}).")
     if not any(m.get("captured") for m in rows):
-        out.append("* No run ends with the handle caged: the seed's capture is NOT reproduced in our model. From "
-                   "SPEC 1.2's start (psi = 90 deg) the handle must enter the open side of the fingers while the "
-                   "gripper turns; the reference built on the nominal d_b0 = 0.30 m (plant 0.25 m) places the "
-                   "capture centre 5 cm short of the handle, the impedance compliance backs the gripper off at the "
-                   "first contact, and the fingers close on their schedule whether or not the handle is in. "
+        out.append("* No run ends with the handle caged: the seed's capture is NOT reproduced in our model. TC "
+                   "never reaches the handle: with the seed's gains, from SPEC 1.2's start (psi = 90 deg), the "
+                   "yaw slew excites a slow (~100 s) length mode through the l-psi inertia coupling, the "
+                   "tension-floor couple computed with the nominal d_b0 = 0.30 m (plant 0.25 m) leaves a yaw "
+                   "lag, and the alpha stiffness (~0.01 N/m at the gripper) lets the across-tether error "
+                   "drift; together 0.25-0.32 m. ARTC removes the length error by adaptation and reaches the "
+                   "fingers, but arrives low (alpha error) against the palm block and is not caged when the "
+                   "fingers close. Measured budget: docs/decisions.md, \"Why TC does not reach the handle\". "
                    "Open work.")
     else:
         caged = [m["variant"].label for m in rows if m.get("captured")]

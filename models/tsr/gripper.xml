@@ -55,10 +55,11 @@
                 fullinertia="0.2796508703 0.2982938941 0.2784687644 -0.004503134222 0 0"/>
       <geom name="gripper_body" class="gripper_visual" type="box" pos="0 0.055 0" size="0.15 0.305 0.10"/>
       <!-- Palm: its +y_b face (y_b = 0.38 m, x_b from -0.20 to 0.10 m) is the front plane, 0.02 m
-           behind the handle when the handle axis is at the capture centre. Thin: the analytic
-           model counts the handle only within the plate's thickness behind the face, so a deep
-           block would switch on a large force when a handle beside it slides over the face. -->
-      <geom name="front_plane" class="contact" type="box" pos="-0.05 0.37 0" size="0.15 0.01 0.12"/>
+           behind the handle when the handle axis is at the capture centre. The block runs back to
+           the gripper body's rear (y_b = -0.25 m): the gripper is solid, so a handle that slides
+           round the palm's end meets its side wall instead of passing through the body (both
+           contact models: MuJoCo's box, and the analytic face with its edges and walls). -->
+      <geom name="front_plane" class="contact" type="box" pos="-0.05 0.065 0" size="0.15 0.315 0.12"/>
       <!-- Knuckle carrying the bases of a and b 0.04 m in front of the palm (visual: the first
            links and the palm shield it from the handle). -->
       <geom name="ab_knuckle" class="gripper_visual" type="box" pos="-0.12 0.40 0" size="0.025 0.02 0.10"/>

@@ -150,7 +150,7 @@
                                                   <inertial pos="0.0003996482858795074 -0.0017242226917000497 -0" quat="0.623249396053133 0 0 0.78202313924807" mass="19.94" diaginertia="0.29932461877247074 0.2786201456049 0.2784687643773706"/>
                                                   <joint name="gripper_hinge" class="main" ref="-1.5707963267948966" pos="-0 -0.25 0"/>
                                                   <geom name="gripper_body" class="gripper/gripper_visual" size="0.15 0.305 0.1" pos="0 0.055 0" type="box"/>
-                                                  <geom name="front_plane" class="gripper/contact" size="0.15 0.01 0.12" pos="-0.05 0.37 0" type="box"/>
+                                                  <geom name="front_plane" class="gripper/contact" size="0.15 0.315 0.12" pos="-0.05 0.065 0" type="box"/>
                                                   <geom name="ab_knuckle" class="gripper/gripper_visual" size="0.025 0.02 0.1" pos="-0.12 0.4 0" type="box"/>
                                                   <site name="attach" pos="-0 -0.25 0"/>
                                                   <site name="thrust_site"/>
