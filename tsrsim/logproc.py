@@ -56,6 +56,49 @@ def controller_message(controller) -> dict[str, Any] | None:
     return {k: st[k] for k in keys} if keys else dict(st)
 
 
+class DeferredSignals:
+    """Within the block, SIGINT / SIGTERM with a Python handler only set a flag; ``deliver()``
+    (at a safe point) and the block's normal end call that handler (KeyboardInterrupt,
+    mcaplog.Terminated). Python runs signal handlers between any two bytecodes of the main
+    thread whichever thread received the signal, so blocking signals would not do. Outside
+    the main thread (no handlers can be set there) nothing is deferred."""
+
+    def __init__(self, deliver: bool = True):
+        self.pending = None
+        self._old = {}
+        self._deliver_at_exit = deliver  # False: a signal held is dropped (a final close)
+
+    def __enter__(self):
+        import signal
+        import threading
+
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                handler = signal.getsignal(sig)
+                if callable(handler):
+                    self._old[sig] = handler
+                    signal.signal(sig, self._hold)
+        return self
+
+    def _hold(self, signum, frame) -> None:
+        if self.pending is None:
+            self.pending = signum
+
+    def deliver(self) -> None:
+        if self.pending is not None:
+            signum, self.pending = self.pending, None
+            self._old[signum](signum, None)
+
+    def __exit__(self, exc_type, *exc):
+        import signal
+
+        for sig, handler in self._old.items():
+            signal.signal(sig, handler)
+        if exc_type is None and self._deliver_at_exit:
+            self.deliver()
+        return False
+
+
 class _Layout:
     """Flattening of a controller message into floats and back (shapes, dtypes, Python floats)."""
 
@@ -206,17 +249,16 @@ class ProcessLog:
         if not self.rows or self._conn is None:
             self.rows = 0
             return
-        data = self.block[:self.rows].tobytes()
-        self.rows = 0
-        # A signal between two partial writes of one message would corrupt the stream.
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-        try:
-            self._conn.send_bytes(data)
-        except (BrokenPipeError, OSError):
-            self._conn = None
-            self._error = self._child_error() or "the log writer process stopped"
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
+        # Ctrl-C / SIGTERM during the send are held until it is complete: an interrupt between
+        # two partial writes would corrupt the stream, one before it would lose the block.
+        with DeferredSignals():
+            try:
+                self._conn.send_bytes(self.block[:self.rows].tobytes())
+                self.rows = 0
+            except (BrokenPipeError, OSError):
+                self._conn = None
+                self.rows = 0
+                self._error = self._child_error() or "the log writer process stopped"
         if self._error is not None:
             raise OSError(f"{self.path}: {self._error}")
 
@@ -238,8 +280,8 @@ class ProcessLog:
         reaped by multiprocessing later)."""
         if self._proc is None:
             return
-        old = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
-        try:
+        # A further Ctrl-C while the file is being finished is ignored (the file completes).
+        with DeferredSignals(deliver=False):
             try:
                 self._send()
             except OSError:
@@ -255,8 +297,6 @@ class ProcessLog:
             self._status.close()
             self._proc.join(timeout=0)
             self._proc = None
-        finally:
-            signal.pthread_sigmask(signal.SIG_SETMASK, old)
         if kind != "ok":
             raise OSError(f"{self.path}: {text}")
 

@@ -29,6 +29,7 @@ import numpy as np
 import controllers
 from tsrsim import __version__
 from tsrsim.errors import ScenarioError, SimulationError
+from tsrsim.logproc import DeferredSignals as _DeferredSignals
 from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
 from tsrsim.schemas import CONTROLLER_STATE_SCHEMA
@@ -47,48 +48,6 @@ def versions() -> dict[str, str]:
         "python": platform.python_version(),
         "platform": platform.platform(),
     }
-
-
-class _DeferredSignals:
-    """Within the block, SIGINT / SIGTERM with a Python handler only set a flag; ``deliver()``
-    (at a safe point) and the block's normal end call that handler (KeyboardInterrupt,
-    mcaplog.Terminated). Python runs signal handlers between any two bytecodes of the main
-    thread whichever thread received the signal, so blocking signals would not do. Outside
-    the main thread (no handlers can be set there) nothing is deferred."""
-
-    def __init__(self):
-        self.pending = None
-        self._old = {}
-
-    def __enter__(self):
-        import signal
-        import threading
-
-        if threading.current_thread() is threading.main_thread():
-            for sig in (signal.SIGINT, signal.SIGTERM):
-                handler = signal.getsignal(sig)
-                if callable(handler):
-                    self._old[sig] = handler
-                    signal.signal(sig, self._hold)
-        return self
-
-    def _hold(self, signum, frame) -> None:
-        if self.pending is None:
-            self.pending = signum
-
-    def deliver(self) -> None:
-        if self.pending is not None:
-            signum, self.pending = self.pending, None
-            self._old[signum](signum, None)
-
-    def __exit__(self, exc_type, *exc):
-        import signal
-
-        for sig, handler in self._old.items():
-            signal.signal(sig, handler)
-        if exc_type is None:
-            self.deliver()
-        return False
 
 
 @dataclass
