@@ -7,6 +7,9 @@ before compression, and of file bytes) for
 
 * a per-control-step state message: ``t``, ``q`` (9), ``qd`` (9), ``tau`` (7), ``momentum`` (3),
   ``energy`` as numpy arrays / floats, as the simulation passes them;
+* the same state message as block-encoded rows (``write_rows`` with a
+  :class:`tsrsim.rowenc.RowTemplate`, blocks of 64: what the writer process does for the
+  dual-arm);
 * a ``foxglove.FrameTransforms`` message of 9 body frames (``write_frame_transforms``).
 
 The clock covers the ``write`` calls and ``close`` (final chunk, summary); the inputs are made
@@ -56,6 +59,25 @@ def bench_state(path: str, n: int, compression: str) -> float:
     return time.perf_counter() - t0
 
 
+def bench_state_rows(path: str, n: int, compression: str) -> float:
+    """Seconds to write and close ``n`` state messages as block-encoded rows (64 a block)."""
+    from tsrsim.rowenc import NUM, RowTemplate
+
+    rng = np.random.default_rng(0)
+    values = rng.normal(size=(n, 30))
+    values[:, 0] = np.arange(n) * 1e-3
+    t_ns = np.arange(n, dtype=np.int64) * DT_NS
+    w = LogWriter(path, compression=compression)
+    ch = w.channel("/bench/state", "tsrsim.BenchState", STATE_SCHEMA)
+    tmpl = RowTemplate([(ch, {"t": NUM, "q": [NUM] * 9, "qd": [NUM] * 9, "tau": [NUM] * 7,
+                              "momentum": [NUM] * 3, "energy": NUM})])
+    t0 = time.perf_counter()
+    for i in range(0, n, 64):
+        w.write_rows(tmpl, t_ns[i:i + 64], values[i:i + 64])
+    w.close()
+    return time.perf_counter() - t0
+
+
 def bench_frames(path: str, n: int, compression: str) -> float:
     """Seconds to write and close ``n`` FrameTransforms messages of 9 frames."""
     rng = np.random.default_rng(1)
@@ -82,6 +104,7 @@ def main(argv=None) -> int:
     with tempfile.TemporaryDirectory() as tmp:
         path = os.path.join(tmp, "bench.mcap")
         for label, fn in (("state (6 keys, 29 numbers)", bench_state),
+                          ("state as rows (write_rows)", bench_state_rows),
                           ("FrameTransforms (9 frames)", bench_frames)):
             elapsed = min(fn(path, args.n, args.compression) for _ in range(args.repeat))
             raw, size = uncompressed_bytes(path), os.path.getsize(path)
