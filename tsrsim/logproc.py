@@ -385,6 +385,7 @@ def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
     s, layout, width = plan.slices, plan.layout, plan.width
     has_extra = s["extra"].stop > s["extra"].start
     final = getattr(system, "log_final", None)
+    log_forward = getattr(system, "log_forward", None)
     blocks = None
     if (hasattr(system, "log_rows") and hasattr(system, "log_row_template")
             and (sim._ch_ctrl is None or _controller_skeleton(layout) is not None)):
@@ -411,7 +412,10 @@ def _child_loop(sim, log, plan: ProcessLog, reader) -> None:
             i += 1
             t_ns, flags = int(r[0]), int(r[1])
             mujoco.mj_setState(m, d, r[s["state"]], plan.state_spec)
-            mujoco.mj_forward(m, d)
+            if log_forward is not None:
+                log_forward()  # what the system's log_step reads, cheaper than mj_forward
+            else:
+                mujoco.mj_forward(m, d)
             if has_extra:
                 system.set_log_extra(r[s["extra"]])
             msg = None

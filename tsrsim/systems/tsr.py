@@ -283,6 +283,15 @@ class TSRSystem:
             "penetration_m": dict(zip(PLACE_NAMES, np.asarray(rep.penetration).tolist())),
         })
 
+    def log_forward(self) -> None:
+        """What :meth:`log_step` and :meth:`log_final` read of a forward pass, for the writer
+        process: kinematics (bodies, sites), CoM quantities and body velocities. The rest
+        (contact report, target yaw) comes with the record (:meth:`set_log_extra`)."""
+        m, d = self.model, self.data
+        mujoco.mj_kinematics(m, d)
+        mujoco.mj_comPos(m, d)
+        mujoco.mj_comVel(m, d)
+
     def prepare_log_writer(self) -> None:
         """Load the compiled code the writer process's log_step uses (a fork then shares it)."""
         tm.tether_coordinates(self.model, self.data)
