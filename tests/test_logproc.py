@@ -80,3 +80,23 @@ def test_unknown_writer_is_refused():
     sim = Simulation(load_scenario("detumble", ["duration_s=0.05"]))
     with pytest.raises(ValueError, match="writer"):
         sim.run(None, writer="thread")
+
+
+def test_a_failing_writer_is_one_clear_error(tmp_path, monkeypatch):
+    """The writer process fails (here: an injected error in its block path): the run raises
+    one LogWriteError naming the file and the cause (the CLI prints it, exit code 1), and the
+    file keeps what was written (its header at least)."""
+    from tsrsim.errors import LogWriteError
+    from tsrsim.systems import dual_arm
+
+    def boom(self, *args, **kwargs):
+        raise RuntimeError("injected writer failure")
+
+    sim = Simulation(load_scenario("detumble", ["duration_s=2"]))
+    monkeypatch.setattr(dual_arm.DualArmSystem, "log_rows", boom)
+    monkeypatch.setattr(dual_arm.DualArmSystem, "prepare_log_writer", lambda self: None)
+    path = tmp_path / "fail.mcap"
+    with pytest.raises(LogWriteError, match="injected writer failure") as info:
+        sim.run(path, writer="process")
+    assert str(path) in str(info.value) and info.value.exit_code == 1
+    assert "scenario.yaml" in read_log(path).attachments

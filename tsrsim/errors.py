@@ -31,6 +31,13 @@ class LogError(TsrsimError):
     exit_code = 2
 
 
+class LogWriteError(TsrsimError, OSError):
+    """Writing a run's log failed (the writer process stopped, a disk error). What was
+    written before stays readable."""
+
+    exit_code = 1
+
+
 class SimulationError(TsrsimError):
     """The simulation failed (diverged, MuJoCo warning). The log is finalised."""
 

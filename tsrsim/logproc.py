@@ -36,6 +36,8 @@ from typing import Any
 import mujoco
 import numpy as np
 
+from tsrsim.errors import LogWriteError
+
 FLAG_FRAMES = 1        # write the frame transforms of this step
 FLAG_NO_CONTROLLER = 2  # no controller message (the final state: the controller did not see it)
 FLAG_FINAL = 4          # the run's last record: then the system's log_final
@@ -260,7 +262,7 @@ class ProcessLog:
                 self.rows = 0
                 self._error = self._child_error() or "the log writer process stopped"
         if self._error is not None:
-            raise OSError(f"{self.path}: {self._error}")
+            raise LogWriteError(f"{self.path}: {self._error}")
 
     def _child_error(self) -> str | None:
         self._proc.join(timeout=5.0)
@@ -280,6 +282,7 @@ class ProcessLog:
         reaped by multiprocessing later)."""
         if self._proc is None:
             return
+        already_raised = self._error is not None  # by a send: not repeated here
         # A further Ctrl-C while the file is being finished is ignored (the file completes).
         with DeferredSignals(deliver=False):
             try:
@@ -297,8 +300,8 @@ class ProcessLog:
             self._status.close()
             self._proc.join(timeout=0)
             self._proc = None
-        if kind != "ok":
-            raise OSError(f"{self.path}: {text}")
+        if kind != "ok" and not already_raised:
+            raise LogWriteError(f"{self.path}: {self._error or text}")
 
 
 # ------------------------------------------------------------------ child side
