@@ -5,22 +5,27 @@ the physics step of the dual-arm robot. With ``writer="process"`` the simulation
 control step to a forked child as one flat float64 record (the MuJoCo state, the command,
 the controller's logged state, what the system logs beyond the state), a few microseconds on
 the simulation's core; the child re-derives everything a message shows from that record with
-its own forward pass and writes the same messages, in the same order, with the same bytes as
-the in-process writer (``writer="inline"``). ``tests/test_logproc.py`` checks that the two
-files are identical.
+its own kinematics pass (the system's ``log_forward``, else ``mj_forward``) and writes the same
+messages as the in-process writer (``writer="inline"``): per topic the same times, sequence
+numbers and JSON bytes (``tests/test_logproc.py``). Chunk boundaries, and the order of
+messages that share a time stamp, may differ between the two writers; each writer is
+deterministic (same scenario, same file).
 
 The record, per control step::
 
-    [t_ns, flags, time, qpos (nq), qvel (nv), act (na), ctrl (nu), command (n_u),
+    [t_ns, flags, mj_getState(TIME | QPOS | QVEL | ACT | CTRL), command (n_u),
      controller state (flattened, in the controller's log order), system extra]
+
+For a system with ``log_row_template`` / ``log_rows`` (the dual-arm) the child derives a whole
+block of records in one kernel and encodes it with :mod:`tsrsim.rowenc`.
 
 Records go to the child in blocks over a pipe (back-pressure: the simulation waits when the
 child is behind, so memory stays bounded). The child ignores SIGINT and SIGTERM: the
 simulation handles them, sends what it holds and waits for the child to close the file, so
 an interrupted run's log is complete up to the last control step. If the simulation dies
 (``kill -9``), the child reads the records already sent, then end-of-file, and closes the
-log properly: only the records of the last unsent block (at most ``block_rows`` control
-steps) are lost.
+log properly: only the records of the last unsent block (at most 64 control steps) are lost.
+A failure of the writer reaches the simulation as one :class:`tsrsim.errors.LogWriteError`.
 
 The child is forked (no re-import, no pickling); where ``fork`` is unavailable the writer is
 inline.

@@ -258,7 +258,8 @@ class Simulation:
           record_states: keep ``system.state_vector()`` of every control step in the result.
           writer: ``"process"`` (a forked writer process encodes the log, see
             :mod:`tsrsim.logproc`), ``"inline"`` (this process), or ``"auto"`` (process where
-            ``fork`` exists). Both write the same bytes.
+            ``fork`` exists). Both write the same messages (per topic: times, sequence
+            numbers, JSON bytes); chunking may differ.
           loop: ``"auto"`` (the system's compiled block loop where it offers one for this
             controller and writer, see :meth:`_native_runner`; else the Python loop),
             ``"python"`` (always the Python loop) or ``"native"`` (the compiled loop;
