@@ -302,10 +302,10 @@ def _capture_sentences(rows) -> list[str]:
                    "yaw slew excites a slow (~100 s) length mode through the l-psi inertia coupling, the "
                    "tension-floor couple computed with the nominal d_b0 = 0.30 m (plant 0.25 m) leaves a yaw "
                    "lag, and the alpha stiffness (~0.01 N/m at the gripper) lets the across-tether error "
-                   "drift; together 0.25-0.32 m. ARTC removes the length error by adaptation and reaches the "
-                   "fingers, but arrives low (alpha error) against the palm block and is not caged when the "
-                   "fingers close. Measured budget: docs/decisions.md, \"Why TC does not reach the handle\". "
-                   "Open work.")
+                   "drift; together 0.25-0.32 m. ARTC removes the length error by adaptation and brings the "
+                   "handle to the fingers, low (its alpha error) along the palm block's side first, but the "
+                   "closing fingers push it out. Measured: docs/decisions.md, \"Why TC does not reach the "
+                   "handle\" and \"The palm as a solid block\". Open work.")
     else:
         caged = [m["variant"].label for m in rows if m.get("captured")]
         missed = [m["variant"].label for m in rows if not m.get("captured") and m["variant"].label in
