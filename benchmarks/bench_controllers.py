@@ -18,7 +18,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation  # noqa: E402
+from tsrsim.sim import Simulation, recorded_measurements  # noqa: E402
 
 
 def _best_per_call(fn, seen, repeat, reset):
@@ -42,16 +42,7 @@ def main(argv=None) -> int:
     args = ap.parse_args(argv)
     for name in args.controllers.split(","):
         sc = load_scenario(args.scenario, [f"controller.name={name}", f"duration_s={args.duration}"])
-        sim = Simulation(sc)
-        seen = []
-        original = sim.controller.step
-
-        def recording(t, m, _step=original):
-            seen.append((t, m))
-            return _step(t, m)
-
-        sim.controller.step = recording
-        res = sim.run(None)
+        res, seen = recorded_measurements(sc)
         controller = Simulation(sc).controller  # a fresh instance, same gains
         controller.reset()
         controller.step(*seen[0])  # (compiles or loads the kernel, outside the timing)

@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation  # noqa: E402
+from tsrsim.sim import Simulation, recorded_measurements  # noqa: E402
 
 
 def _best(controller, seen, repeat: int) -> tuple[float, float, list[np.ndarray]]:
@@ -50,17 +50,8 @@ def main(argv=None) -> int:
     for name in args.controllers.split(","):
         sc = load_scenario(args.scenario, [f"controller.name={name}", "controller.params={}",
                                            f"duration_s={args.duration}"])
-        sim = Simulation(sc)
-        seen = []
-        original = sim.controller.step
-
-        def recording(t, m, _step=original):
-            seen.append((t, m))
-            return _step(t, m)
-
-        sim.controller.step = recording
         t0 = time.perf_counter()
-        res = sim.run(None)
+        res, seen = recorded_measurements(sc)
         wall = time.perf_counter() - t0
         contact = sum(bool(np.any(m.contact_wrench_O)) for _, m in seen)
         print(f"{name}: {len(seen)} steps ({res.status}, {contact} with contact), "

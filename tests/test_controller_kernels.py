@@ -60,18 +60,10 @@ def sim_run():
     """The (t, measurement) pairs of 1.5 s of ``detumble`` (tde_asmc, tuned, exact qdd, so
     that the measurements carry the simulator's accelerations): 300 steps."""
     from tsrsim.scenario import load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.sim import recorded_measurements
 
-    sim = Simulation(load_scenario("detumble", ["duration_s=1.5", "controller.params.acceleration=exact"]))
-    seen = []
-    original = sim.controller.step
-
-    def recording(t, m, _step=original):
-        seen.append((t, m))
-        return _step(t, m)
-
-    sim.controller.step = recording
-    res = sim.run(None)
+    res, seen = recorded_measurements(
+        load_scenario("detumble", ["duration_s=1.5", "controller.params.acceleration=exact"]))
     assert res.status == "completed" and len(seen) == 300
     assert all(m.qdd is not None and np.isfinite(m.qdd).all() for _, m in seen)
     return seen

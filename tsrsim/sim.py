@@ -392,3 +392,19 @@ class Simulation:
 def run_scenario(scenario: Scenario, log_path=None, **kw) -> RunResult:
     """Build and run ``scenario`` (library entry point used by the CLI)."""
     return Simulation(scenario).run(log_path, **kw)
+
+
+def recorded_measurements(scenario: Scenario) -> tuple[RunResult, list]:
+    """Run ``scenario`` without a log; return the result and every ``(t, measurement)`` the
+    controller was given, in order (for controller benchmarks and tests that replay them).
+    The recording wraps ``controller.step``, so the run takes the Python loop."""
+    sim = Simulation(scenario)
+    seen = []
+    original = sim.controller.step
+
+    def recording(t, m):
+        seen.append((t, m))
+        return original(t, m)
+
+    sim.controller.step = recording
+    return sim.run(None), seen
