@@ -47,6 +47,7 @@ allocator (and ARTC's network) as they were at construction, the last :meth:`res
 """
 from __future__ import annotations
 
+import dataclasses
 import math
 import numbers
 from dataclasses import dataclass, field, fields
@@ -771,12 +772,25 @@ def nominal_from_context(context: ControllerContext) -> tuple[TSRParams, np.ndar
     return p, h
 
 
+#: readings of the inner-loop gain ``K`` in a params block (``K_units``); docs/decisions.md
+#: "The units of the seed's K"
+K_UNITS = ("per_unit_mass", "absolute")
+
+
+def nominal_mass_diagonal(xi_ref, nominal: TSRParams) -> np.ndarray:
+    """``diag(M0(xi_ref))`` of the seed-form nominal model at rest (kg, kg m (the alpha row is
+    divided by l), kg m^2): the factor from a per-unit-mass K (1/s) to an absolute one."""
+    M0, _, _ = seed_form(np.asarray(xi_ref, dtype=float), np.zeros(3), nominal)
+    return np.diag(M0).copy()
+
+
 def split_params(params: Mapping[str, Any], gains_cls) -> tuple[dict, dict, dict]:
     """Split a capture law's params into (gains, impedance, allocator limits) keyword dicts;
-    ValueError naming the first unknown key (with every accepted key listed)."""
+    ValueError naming the first unknown key (with every accepted key listed). ``K_units``
+    stays in the gains dict (:func:`build_parts` resolves it)."""
     params = dict(params or {})
     imp_keys, lim_keys = ImpedanceGains.keys(), AllocatorLimits.keys()
-    reject_unknown_keys(params, gains_cls.keys() + imp_keys + lim_keys)
+    reject_unknown_keys(params, gains_cls.keys() + ("K_units",) + imp_keys + lim_keys)
     imp = {k: params.pop(k) for k in imp_keys if k in params}
     lim = {k: params.pop(k) for k in lim_keys if k in params}
     return params, imp, lim
@@ -784,6 +798,12 @@ def split_params(params: Mapping[str, Any], gains_cls) -> tuple[dict, dict, dict
 
 def build_parts(context: ControllerContext, gains_cls, controller: str):
     """Gains, nominal model, h, impedance filter and allocator of a capture law from ``context``.
+
+    ``K_units`` (params): ``"per_unit_mass"`` (default) reads ``K`` in 1/s, the rate at which
+    each entry of r decays on the nominal model; the controller's gain is then
+    ``K * diag(M0(xi_r0))`` with ``xi_r0`` the desired state at t = 0 (about (8.1 N s/m,
+    22900 N s/rad, 0.78 N m s/rad) for the seed's K). ``"absolute"`` takes ``K`` as N s/m,
+    N s/rad, N m s/rad (the literal reading; the controllers' own default when built directly).
 
     The allocator's tension floor: ``params["T_min"]`` if given, else
     ``context.extra["tension_min_N"]`` (the scenario's ``tsr.actuators.tension_min_N``, which the
@@ -794,8 +814,15 @@ def build_parts(context: ControllerContext, gains_cls, controller: str):
         t_min = (context.extra or {}).get("tension_min_N")
         if t_min is not None:
             lim["T_min"] = t_min
+    units = g.pop("K_units", "per_unit_mass")
+    if units not in K_UNITS:
+        raise ValueError(f"'K_units': expected one of {', '.join(map(repr, K_UNITS))}, found {units!r}")
     gains = gains_cls.from_params(g)
     nominal, h = nominal_from_context(context)
+    if units == "per_unit_mass":  # K (1/s) times the nominal masses at the desired state at t = 0
+        x_r, xd_r, xdd_r = capture_pose(context.initial)
+        xi_ref, _, _ = reference(x_r, xd_r, xdd_r, nominal.d_b, h)
+        gains = dataclasses.replace(gains, K=gains.K * nominal_mass_diagonal(xi_ref, nominal))
     impedance = ImpedanceFilter(ImpedanceGains.from_params(imp), context.control_dt, N_PLACES)
     allocator = Allocator(nominal, AllocatorLimits.from_params(lim))
     return gains, nominal, h, impedance, allocator

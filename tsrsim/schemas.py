@@ -93,5 +93,6 @@ def contact_schema(place_names) -> dict:
 CAPTURE_SCHEMA = {
     "type": "object",
     "title": "capture outcome at the end of the run",
-    "properties": {"t": _NUM, "captured": {"type": "boolean"}, "detail": {"type": "string"}},
+    "properties": {"t": _NUM, "captured": {"type": "boolean"}, "caged": {"type": "boolean"},
+                   "detail": {"type": "string"}},
 }

@@ -152,6 +152,7 @@ def tsr_metrics(log: LogContents) -> dict:
     cap = log.messages.get("/tsr/capture") or []
     if cap:
         out["captured"] = bool(cap[-1][1]["captured"])
+        out["caged"] = bool(cap[-1][1].get("caged", False))
         out["capture_detail"] = cap[-1][1].get("detail", "")
     return out
 

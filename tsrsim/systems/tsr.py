@@ -138,6 +138,7 @@ class TSRSystem:
         self._psi_t_last = 0.0
         self._report = None
         self._coords = None
+        self._cage_reset()
 
     # ------------------------------------------------------------------ state
     def reset(self) -> None:
@@ -149,6 +150,11 @@ class TSRSystem:
         self._psi_t_last = self._psi_t_unwrapped = _yaw(self.data.xmat[self._target_id])
         self._report = None
         self._coords = None
+        self._cage_reset()
+
+    def _cage_reset(self) -> None:
+        self._closed_since = None  # time (s) since which the fingers are at their closed limit
+        self._escaped = False      # the handle was outside the cage at a step with the fingers closed
 
     def controller_extra(self) -> dict:
         nom = self.scenario.tsr.nominal
@@ -275,6 +281,13 @@ class TSRSystem:
             "tau_z": float(command[3]),
             "finger_ctrl": dict(zip(tm.SERVO_NAMES, d.ctrl[self._servos].tolist())),
         })
+        closed, _, inside = self._cage_geometry()
+        if closed:
+            if self._closed_since is None:
+                self._closed_since = t
+            self._escaped |= not inside
+        else:
+            self._closed_since, self._escaped = None, False
         rep = self._report if self._report is not None else self.contact.report(m, d)
         log.write(self._ch_contact, t_ns, {
             "t": t,
@@ -318,20 +331,32 @@ class TSRSystem:
         self._coords = None  # recomputed from the state by log_step
 
     def log_final(self, log, t_ns: int) -> None:
-        ok, detail = self.capture_outcome()
-        log.write(self._ch_capture, t_ns, {"t": t_ns * 1e-9, "captured": ok, "detail": detail})
+        o = self.capture_outcome()
+        log.write(self._ch_capture, t_ns, {"t": t_ns * 1e-9, "captured": o["captured"], "caged": o["caged"],
+                                           "detail": o["detail"]})
 
     # ---------------------------------------------------------------- outcome
-    def capture_outcome(self) -> tuple[bool, str]:
-        """Captured = fingers closed to their limit, the handle axis inside the finger cage
-        (within 2 handle radii of the capture centre, in the gripper plane) and small relative
-        motion (< 0.05 m/s, < 2 deg/s)."""
-        m, d = self.model, self.data
-        g = self.finger_angles()
-        closed = abs(g[0] - self.gripper.gamma_closed_rad) < math.radians(2.0)
+    def _cage_geometry(self) -> tuple[bool, np.ndarray, bool]:
+        """(fingers at their closed limit (within 2 deg), handle axis minus capture centre in
+        gripper axes (3,), that offset within the cage: 2 handle radii in the gripper plane)."""
+        d = self.data
+        g1 = d.qpos[self._finger_qadr[0]]
+        closed = abs(g1 - self.gripper.gamma_closed_rad) < math.radians(2.0)
         R = d.xmat[self._gripper_id].reshape(3, 3)
         rel = R.T @ (d.site_xpos[self._handle_site] - d.site_xpos[self._capture_site])
-        inside = math.hypot(rel[0], rel[1]) < 2 * 0.05
+        return bool(closed), rel, math.hypot(rel[0], rel[1]) < 2 * 0.05
+
+    def capture_outcome(self) -> dict:
+        """The run's outcome at the current state (the end of a run), from the log's view of it.
+
+        ``caged``: the fingers are at their closed limit and the handle axis has been inside
+        the cage (within 2 handle radii of the capture centre, in the gripper plane) at every
+        logged control step since they got there. ``captured``: caged, and the relative motion
+        is small now (< 0.05 m/s, < 2 deg/s). Both are False when the steps were not logged
+        through :meth:`log_step` (which follows the cage)."""
+        m, d = self.model, self.data
+        closed, rel, inside = self._cage_geometry()
+        caged = closed and inside and self._closed_since is not None and not self._escaped
         v_rel = np.zeros(6)
         mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
         v_rel[:] = self._vel6
@@ -339,7 +364,11 @@ class TSRSystem:
         dv = float(np.linalg.norm(v_rel[3:5] - self._vel6[3:5]))
         dw = abs(float(d.cvel[self._target_id][2] - d.cvel[self._gripper_id][2]))
         slow = dv < 0.05 and dw < math.radians(2.0)
-        detail = (f"fingers {'closed' if closed else 'open'} (gamma1 {math.degrees(g[0]):.1f} deg), handle "
+        g = self.finger_angles()
+        since = (f", closed since {self._closed_since:.2f} s"
+                 + (" (the handle left the cage since)" if self._escaped else "")) if self._closed_since is not None else ""
+        detail = (f"fingers {'closed' if closed else 'open'} (gamma1 {math.degrees(g[0]):.1f} deg{since}), handle "
                   f"{math.hypot(rel[0], rel[1]) * 1000:.1f} mm from the capture centre, relative speed "
                   f"{dv:.3f} m/s, {math.degrees(dw):.2f} deg/s")
-        return bool(closed and inside and slow), detail
+        return {"caged": bool(caged), "captured": bool(caged and slow), "detail": detail,
+                "distance_m": math.hypot(rel[0], rel[1]), "relative_speed_m_s": dv, "relative_rate_rad_s": dw}
