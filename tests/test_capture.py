@@ -1,22 +1,26 @@
 """The -V-bar capture end to end on our simulation (issue 5), with each contact model.
 
 60 s runs of the bundled scenario (SPEC 1.2's initial state: the gripper a quarter turn from
-the capture attitude). What holds and is checked: the run completes, the reel tension is never
-negative, both contact models report the 7 places in one format,
-and the free response runs, logs and replays exactly.
+the capture attitude; the seed's gains with K read per unit mass, docs/decisions.md "The units
+of the seed's K"). What holds and is checked: the run completes, the reel tension is never
+negative, both contact models report the 7 places in one format, both controllers bring l,
+alpha and psi to the reference within the bounds below, the handle ends caged by the closed
+fingers with every controller and contact model, ARTC also ends with small relative motion
+(captured), ARTC tracks the approach more accurately than TC (the seed's claim), and the free
+response runs, logs and replays exactly.
 
-Caging: no run ends with the handle caged. TC never reaches the handle; ARTC brings it to
-the fingers but, with a solid gripper (the palm block runs back through the gripper body, in
-both contact models), it is not caged at the end (docs/results.md gives the measured outcome,
-docs/decisions.md "Why TC does not reach the handle" the causes). An earlier "caged" ARTC run
-with the analytic contact came from the handle passing behind a 20 mm palm plate (no gripper
-body) and switching the face on at depth. The four runs are kept as strict expected failures,
-which fail loudly (XPASS) once one captures, so the results and this note get updated.
+Bounds (stated from the cage, not from the runs): on the approach (30 s to the first touch of
+the closing fingers, after the 90 deg yaw slew) |e_l| and |l e_alpha| <= 0.01 m (the seed's
+l band) and |e_psi| <= 4 deg (r_t / |d_b0 + h| = 0.05 / 0.75 rad: the capture centre within
+one handle radius); over the last 5 s, caged, |e_l| and |l e_alpha| <= r_t = 0.05 m and
+|e_psi| <= 5 deg (the grip, not the reference, holds the gripper then).
 """
 from __future__ import annotations
 
+import numpy as np
 import pytest
 
+from tsrsim.mcaplog import read_log
 from tsrsim.replay import replay
 from tsrsim.scenario import load_scenario
 from tsrsim.sim import Simulation
@@ -54,11 +58,65 @@ def test_contact_forces_reported_for_every_place(capture):
     assert m["impulse_total_Ns"] >= 0.0 and all(v >= 0 for v in m["contact_count"].values())
 
 
-@pytest.mark.xfail(strict=True, reason="non-reproduction: TC never reaches the handle; ARTC reaches it but does "
-                                       "not end with it caged (docs/results.md, capture section)")
-def test_handle_not_caged_yet(capture):
+def _errors(path):
+    """(t, e_l, l e_alpha, e_psi) from the controller's logged errors, and the grasp time."""
+    log = read_log(path)
+    cs = log.messages["/controller/state"]
+    t = np.array([m["t"] for _, m in cs])
+    e = np.array([m["e"] for _, m in cs])
+    l = np.array([m["xi"]["l"] for _, m in log.messages["/tsr/state"]])[:len(t)]
+    return t, e[:, 0], l * e[:, 1], e[:, 2]
+
+
+def _window(path, m, t0, t1):
+    t, el, ea, ep = _errors(path)
+    s = (t >= t0) & (t < t1)
+    assert s.sum() > 100
+    return np.abs(el[s]).max(), np.abs(ea[s]).max(), np.degrees(np.abs(ep[s]).max())
+
+
+def test_approach_within_bounds(capture):
+    path, _, m = capture
+    assert m["grasp_time_s"] is not None and m["grasp_time_s"] > 30.0
+    el, ea, ep = _window(path, m, 30.0, m["grasp_time_s"])
+    assert el <= 0.01 and ea <= 0.01 and ep <= 4.0, (el, ea, ep)
+
+
+def test_end_within_bounds(capture):
+    path, _, m = capture
+    el, ea, ep = _window(path, m, m["duration_s"] - 5.0, m["duration_s"] + 1.0)
+    assert el <= 0.05 and ea <= 0.05 and ep <= 5.0, (el, ea, ep)
+
+
+def test_handle_ends_caged(capture):
+    _, _, m = capture
+    assert m["caged"], m["capture_detail"]
+
+
+@pytest.mark.parametrize("capture", [("artc", "analytic"), ("artc", "mujoco")], indirect=True,
+                         ids=lambda p: f"{p[0]}-{p[1]}")
+def test_artc_ends_captured(capture):
+    """Caged and at rest relative to the gripper (TC's relative motion is reported in
+    docs/results.md, not asserted)."""
     _, _, m = capture
     assert m["captured"], m["capture_detail"]
+
+
+@pytest.mark.parametrize("contact", ["analytic", "mujoco"])
+def test_artc_tracks_the_approach_better_than_tc(contact, tmp_path):
+    """The seed's claim (SPEC 1.5), on the approach: ARTC's l settles first (0.01 m band) and its
+    yaw error is smaller. Own runs (the fixture is per variant)."""
+    out = {}
+    for ctrl in ("artc", "tc"):
+        sc = load_scenario("vbar_capture", [f"controller.name={ctrl}", "controller.params={}",
+                                            f"tsr.contact.model={contact}", "duration_s=50"])
+        path = tmp_path / f"{ctrl}.mcap"
+        assert Simulation(sc).run(path).status == "completed"
+        m = summarize(path)
+        out[ctrl] = (m["length_settle_before_grasp_s"], _window(path, m, 30.0, m["grasp_time_s"] or 50.0)[2])
+    assert out["artc"][0] is not None and out["tc"][0] is not None
+    assert out["artc"][0] < out["tc"][0], out
+    assert out["artc"][1] < out["tc"][1], out
 
 
 def test_free_response_runs_logs_and_replays(tmp_path):

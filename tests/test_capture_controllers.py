@@ -21,7 +21,7 @@ from controllers.artc import ARTCController, ARTCGains, adaptive_step, rbf_from_
 from controllers.base import TSRMeasurement
 from controllers.impedance import ImpedanceFilter, ImpedanceGains
 from controllers.rbf import RBFNetwork, grid_centres
-from controllers.tc import COORD_NAMES, TCController, TCGains
+from controllers.tc import COORD_NAMES, TCController, TCGains, nominal_mass_diagonal
 from controllers.tsr_reference import reference
 from tsrsim.tsr.reduced_model import (
     TSRParams,
@@ -411,16 +411,26 @@ def test_psi_slew_leaves_the_length_error_in_the_slow_mode():
     reach the handle"): with an EXACT model (plant = nominal), no contact and a static handle,
     the 90 deg initial yaw error alone leaves r_l = e_l' + 2 e_l near 0.4 m/s. The psi feedback
     K_3 r_psi acts on l through M_s13 = -m d_perp, and r_l then decays at the slow rate of
-    M_s^-1 K (0.010 1/s on the nominal model with the seed's K = 0.3 on l and psi). From psi(0) = 0 it does not
-    happen."""
+    M_s^-1 K (0.010 1/s on the nominal model with the seed's K = 0.3 on l and psi read in
+    N s/m and N m s/rad, ``K_units: absolute``). From psi(0) = 0 it does not happen; with K
+    read per unit mass (the default) the slow rate is 0.158 1/s and e_l is small by 10 s."""
     x90 = X0.copy()
     x90[2] = math.pi / 2
-    _, xs, rs, _ = simulate(controllers.make("tc", context()), NOMINAL, 10.0, x0=x90)
+    literal = {"K_units": "absolute"}
+    _, xs, rs, _ = simulate(controllers.make("tc", context(literal)), NOMINAL, 10.0, x0=x90)
     e_l = XI_REF[0] - xs[:, 0]
     r_psi0 = -(math.pi / 2 + X0[5])  # e_psi' + Lambda_psi e_psi at t = 0
     amp, rate = _slow_mode_r_l(NOMINAL, (0.3, 0.3), np.array((0.0, r_psi0)))
     assert 0.008 < rate < 0.015  # 0.0103 1/s: 97 s
     assert 0.35 < amp < 0.50 and rs[-1, 0] == pytest.approx(amp, rel=0.1)  # 0.435 vs 0.418 at 10 s
     assert 0.15 < e_l[-1] < 0.25 and e_l[-1] == pytest.approx(rs[-1, 0] / 2.0, rel=0.05)
-    _, xs0, _, _ = simulate(controllers.make("tc", context()), NOMINAL, 10.0)
+    _, xs0, _, _ = simulate(controllers.make("tc", context(literal)), NOMINAL, 10.0)
     assert abs(XI_REF[0] - xs0[-1, 0]) < 2e-3
+    # per unit mass: K = 0.3 diag(M0) on l and psi; both modes fast, nothing left after 10 s
+    per_mass = controllers.make("tc", context())
+    K_abs = per_mass.gains.K
+    assert K_abs == pytest.approx(np.array((0.3, 4.5, 0.3)) * nominal_mass_diagonal(XI_REF, NOMINAL), rel=1e-12)
+    _, rate_pm = _slow_mode_r_l(NOMINAL, (K_abs[0], K_abs[2]), np.array((0.0, r_psi0)))
+    assert 0.12 < rate_pm < 0.2  # 0.158 1/s (6.3 s), 15 times the literal reading's
+    _, xs_pm, _, _ = simulate(per_mass, NOMINAL, 10.0, x0=x90)
+    assert abs(XI_REF[0] - xs_pm[-1, 0]) < 0.03  # 0.023 m (literal: 0.21 m)

@@ -338,7 +338,8 @@ def test_thrust_and_torque_limits_match_the_reference():
 def test_mujoco_report_with_friction_and_an_elliptic_cone():
     """mj_contactForce's two decodings: pyramidal condim 3 (friction > 0) and elliptic."""
     for cone in (mujoco.mjtCone.mjCONE_PYRAMIDAL, mujoco.mjtCone.mjCONE_ELLIPTIC):
-        sc = load_scenario("vbar_capture", ["controller.name=artc", "controller.params={}",
+        # the literal gains: the handle slides along the palm from ~25 s (a long contact)
+        sc = load_scenario("vbar_capture", ["controller.name=artc", "controller.params={K_units: absolute}",
                                             "tsr.contact.model=mujoco", "tsr.contact.friction=0.3"])
         sim = Simulation(sc)
         sim.model.opt.cone = cone

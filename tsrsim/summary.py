@@ -96,6 +96,19 @@ def _settle_time(t: np.ndarray, err: np.ndarray, band: float):
     return float(t[np.nonzero(outside)[0][-1] + 1])
 
 
+#: the places of the closing fingers a and b (SPEC 1.1): their first touch starts the grasp
+GRASP_PLACES = ("a0a1", "a1a2", "b0b1", "b1b2")
+
+
+def _grasp_time(log: LogContents):
+    """First time (s) a closing finger (a or b) touches the handle, or None."""
+    for _, m in log.messages.get("/tsr/contact") or []:
+        act = m.get("active", {})
+        if any(act.get(p) for p in GRASP_PLACES):
+            return float(m["t"])
+    return None
+
+
 def tsr_metrics(log: LogContents) -> dict:
     """Capture metrics of a tethered-space-robot run (issue 5, SPEC 1.5)."""
     st = _need(log, "/tsr/state")
@@ -113,6 +126,8 @@ def tsr_metrics(log: LogContents) -> dict:
     if cmd:
         out["tension_min_N"] = float(min(m["T"] for _, m in cmd))
         out["tension_max_N"] = float(max(m["T"] for _, m in cmd))
+    grasp = _grasp_time(log)
+    out["grasp_time_s"] = grasp
     ctrl = log.messages.get("/controller/state") or []
     if ctrl and "e" in ctrl[0][1]:
         tc = np.array([m["t"] for _, m in ctrl])
@@ -120,6 +135,12 @@ def tsr_metrics(log: LogContents) -> dict:
         out["length_settle_time_s"] = _settle_time(tc, e[:, 0], 0.01)
         out["alpha_settle_time_s"] = _settle_time(tc, e[:, 1], np.radians(0.01))
         out["psi_settle_time_s"] = _settle_time(tc, e[:, 2], np.radians(0.01))
+        # The same, on the approach only: up to the first touch of the closing fingers.
+        pre = tc < grasp if grasp is not None else np.ones(tc.shape, dtype=bool)
+        if pre.any():
+            out["length_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 0], 0.01)
+            out["alpha_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 1], np.radians(0.01))
+            out["psi_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 2], np.radians(0.01))
         # Overshoot: the largest excursion of alpha past its reference, opposite to the initial error.
         e_a = -e[:, 1]  # alpha - alpha_d
         s0 = np.sign(e_a[0]) if e_a[0] != 0 else 1.0
