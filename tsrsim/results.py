@@ -71,8 +71,8 @@ def _detumble_line(v, res, m) -> str:
 
 
 def _capture_line(v, res, m) -> str:
-    return (f"  {v.label:<22} {res.status:<10} psi settle {_fmt(m.get('psi_settle_time_s'))} s, "
-            f"l settle {_fmt(m.get('length_settle_time_s'))} s, captured {m.get('captured')}, "
+    return (f"  {v.label:<22} {res.status:<10} l settle before the grasp "
+            f"{_fmt(m.get('length_settle_before_grasp_s'))} s, caged {m.get('caged')}, captured {m.get('captured')}, "
             f"{res.wall_time_s:.1f} s wall")
 
 
@@ -216,16 +216,24 @@ CAPTURE_KEYS = ("psi_settle_time_s", "alpha_settle_time_s", "alpha_overshoot_deg
                 "length_steady_error_m", "target_yaw_final_deg", "target_max_dx_m")
 
 
+MAIN_CAPTURE = ("artc analytic", "tc analytic", "artc mujoco", "tc mujoco")
+
+
 def capture_variants() -> list[Variant]:
     out = []
     for contact in ("analytic", "mujoco"):
         for ctrl in ("artc", "tc"):
             out.append(Variant("vbar_capture", f"{ctrl} {contact}",
                                (f"controller.name={ctrl}", "controller.params={}", f"tsr.contact.model={contact}")))
+    # The literal reading of the seed's K (N s/m, N s/rad, N m s/rad), both laws, analytic contact.
+    for ctrl in ("artc", "tc"):
+        out.append(Variant("vbar_capture", f"{ctrl} literal K", (f"controller.name={ctrl}",
+                                                                 "controller.params={K_units: absolute}",
+                                                                 "tsr.contact.model=analytic")))
     # RBF sensitivity (SPEC 1.4: centres, widths and count are ours): ARTC, analytic contact.
     for label, params in (("artc sigma=1", "{rbf_sigma: 1.0}"), ("artc sigma=4", "{rbf_sigma: 4.0}"),
                           ("artc 3^6 grid", "{rbf_levels: 3}"), ("artc 64 random", "{rbf_centres: random}"),
-                          ("artc no adaptation", "{F_rho: 1.0e-12}")):
+                          ("artc no adaptation", "{F_rho: 1.0e-12}"), ("artc no robust term", "{eta_delta: 0.0}")):
         out.append(Variant("vbar_capture", label, ("controller.name=artc", f"controller.params={params}",
                                                     "tsr.contact.model=analytic")))
     out.append(Variant("vbar_capture", "none analytic", ("controller.name=none", "controller.params={}",
@@ -233,28 +241,36 @@ def capture_variants() -> list[Variant]:
     return out
 
 
+def _yes(v) -> str:
+    return "-" if v is None else ("yes" if v else "no")
+
+
 def _capture_table(rows) -> list[str]:
-    head = ("| run | status | psi settle (s) | alpha settle (s) | alpha overshoot (deg) | l settle (s) | "
-            "l steady error (m) | contacts (all / after 20 s) | peak force (N) | impulse (N s) | "
-            "target yaw final (deg) | target max dx (m) | min tension (N) | captured |")
-    lines = [head, "|" + "---|" * 14]
+    head = ("| run | status | psi settle (s) | alpha settle (s) | l settle (s) | before the grasp: psi / alpha / l "
+            "settle (s) | grasp at (s) | alpha overshoot (deg) | l steady error (m) | contacts (all / after 20 s) | "
+            "peak force (N) | impulse (N s) | target yaw final (deg) | target max dx (m) | min tension (N) | "
+            "caged | captured |")
+    lines = [head, "|" + "---|" * 17]
     for key, seed in SEED_CAPTURE.items():
         lines.append(f"| seed {key.upper()} | - | {_fmt(seed['psi_settle_time_s'])} | {_fmt(seed['alpha_settle_time_s'])} | "
-                     f"{_fmt(seed['alpha_overshoot_deg'])} | {_fmt(seed['length_settle_time_s'])} | "
+                     f"{_fmt(seed['length_settle_time_s'])} | - | - | {_fmt(seed['alpha_overshoot_deg'])} | "
                      f"{_fmt(seed['length_steady_error_m']) if seed['length_steady_error_m'] else '-'} | "
                      f"{'mainly a0a1, b0b1, c1c2' if key == 'artc' else 'more after 20 s'} | - | - | "
-                     f"{_fmt(seed['target_yaw_final_deg'])} | {_fmt(seed['target_max_dx_m'])} | - | - |")
+                     f"{_fmt(seed['target_yaw_final_deg'])} | {_fmt(seed['target_max_dx_m'])} | - | - | yes |")
     for m in rows:
         v = m["variant"]
         cc = m.get("contact_count") or {}
         late = m.get("contact_count_after_20s") or {}
+        pre = " / ".join(_fmt(m.get(k)) for k in ("psi_settle_before_grasp_s", "alpha_settle_before_grasp_s",
+                                                  "length_settle_before_grasp_s"))
         lines.append(
             f"| {v.label} | {m['status']} | {_fmt(m.get('psi_settle_time_s'))} | {_fmt(m.get('alpha_settle_time_s'))} | "
-            f"{_fmt(m.get('alpha_overshoot_deg'))} | {_fmt(m.get('length_settle_time_s'))} | "
+            f"{_fmt(m.get('length_settle_time_s'))} | {pre} | {_fmt(m.get('grasp_time_s'))} | "
+            f"{_fmt(m.get('alpha_overshoot_deg'))} | "
             f"{_fmt(m.get('length_steady_error_m'))} | {sum(cc.values())} / {sum(late.values())} | "
             f"{_fmt(m.get('impact_force_peak_N'))} | {_fmt(m.get('impulse_total_Ns'))} | "
             f"{_fmt(m.get('target_yaw_final_deg'))} | {_fmt(m.get('target_max_dx_m'))} | "
-            f"{_fmt(m.get('tension_min_N'))} | {'yes' if m.get('captured') else 'no'} |")
+            f"{_fmt(m.get('tension_min_N'))} | {_yes(m.get('caged'))} | {_yes(m.get('captured'))} |")
     return lines
 
 
@@ -269,6 +285,12 @@ def _earlier(a, b) -> bool | None:
     return a < b
 
 
+def _outcome(m) -> str:
+    if m.get("captured"):
+        return "captured"
+    return "caged, still moving" if m.get("caged") else "not caged"
+
+
 def _capture_sentences(rows) -> list[str]:
     by = {m["variant"].label: m for m in rows}
     out = []
@@ -276,14 +298,23 @@ def _capture_sentences(rows) -> list[str]:
         a, t = by.get(f"artc {contact}"), by.get(f"tc {contact}")
         if a is None or t is None:
             continue
-        for key, what in (("psi_settle_time_s", "psi"), ("alpha_settle_time_s", "alpha"),
-                          ("length_settle_time_s", "l")):
+        for key, what in (("psi_settle_before_grasp_s", "psi"), ("alpha_settle_before_grasp_s", "alpha"),
+                          ("length_settle_before_grasp_s", "l")):
             e = _earlier(a.get(key), t.get(key))
+            if a.get(key) is not None and a.get(key) == t.get(key):
+                e = "tie"
             verdict = {True: "ARTC settles first, as the seed reports",
                        False: "TC settles first or ARTC never does: this differs from the seed",
-                       None: "neither settles within its band in the run: the seed's ordering is not tested"}[e]
-            out.append(f"* {contact} contact, {what} (band 0.01 deg / 0.01 m): ARTC {_fmt(a.get(key))} s, "
-                       f"TC {_fmt(t.get(key))} s; {verdict}.")
+                       "tie": "both at the same time (per unit mass the alpha loop's r decays at 4.5 1/s, so the "
+                              "initial 0.023 deg goes in about a second in both laws; the seed reports 33 and 40 s)",
+                       None: "neither settles within its band before the grasp: the seed's ordering is not "
+                             "tested by this metric"}[e]
+            out.append(f"* {contact} contact, {what} before the grasp (band 0.01 deg / 0.01 m): ARTC "
+                       f"{_fmt(a.get(key))} s, TC {_fmt(t.get(key))} s; {verdict}.")
+        out.append(f"* {contact} contact, errors at the grasp (first touch of the closing fingers): ARTC e_psi "
+                   f"{_fmt(a.get('psi_error_at_grasp_deg'))} deg, e_l {_fmt(a.get('length_error_at_grasp_m'))} m at "
+                   f"{_fmt(a.get('grasp_time_s'))} s; TC e_psi {_fmt(t.get('psi_error_at_grasp_deg'))} deg, e_l "
+                   f"{_fmt(t.get('length_error_at_grasp_m'))} m at {_fmt(t.get('grasp_time_s'))} s.")
         la = sum((a.get("contact_count_after_20s") or {}).values())
         lt = sum((t.get("contact_count_after_20s") or {}).values())
         if sum((t.get("contact_count") or {}).values()) == 0:
@@ -291,40 +322,40 @@ def _capture_sentences(rows) -> list[str]:
         elif la < lt:
             verdict = "fewer for ARTC, as the seed reports"
         else:
-            verdict = "not fewer for ARTC: differs from the seed"
+            verdict = "not fewer for ARTC: differs from the seed (the onsets are dominated by the fingers rattling " \
+                      "on the handle while they close, which both laws share)"
         out.append(f"* {contact} contact, collisions after 20 s: ARTC {la}, TC {lt} ({verdict}).")
-        out.append(f"* {contact} contact, capture outcome: ARTC {'caged' if a.get('captured') else 'not caged'} "
-                   f"({a.get('capture_detail', '')}); TC {'caged' if t.get('captured') else 'not caged'} "
-                   f"({t.get('capture_detail', '')}).")
-    if not any(m.get("captured") for m in rows):
-        out.append("* No run ends with the handle caged: the seed's capture is NOT reproduced in our model. TC "
-                   "never reaches the handle: with the seed's gains, from SPEC 1.2's start (psi = 90 deg), the "
-                   "yaw slew excites a slow (~100 s) length mode through the l-psi inertia coupling, the "
-                   "tension-floor couple computed with the nominal d_b0 = 0.30 m (plant 0.25 m) leaves a yaw "
-                   "lag, and the alpha stiffness (~0.01 N/m at the gripper) lets the across-tether error "
-                   "drift; together 0.25-0.32 m. ARTC removes the length error by adaptation and brings the "
-                   "handle to the fingers, low (its alpha error) along the palm block's side first, but the "
-                   "closing fingers push it out. Measured: docs/decisions.md, \"Why TC does not reach the "
-                   "handle\" and \"The palm as a solid block\". Open work.")
-    else:
-        caged = [m["variant"].label for m in rows if m.get("captured")]
-        missed = [m["variant"].label for m in rows if not m.get("captured") and m["variant"].label in
-                  ("artc analytic", "tc analytic", "artc mujoco", "tc mujoco")]
-        out.append(f"* Caged at the end: {', '.join(caged)}. Not caged: {', '.join(missed) or 'none'}. The capture "
-                   "depends on the finger timing (closing from t = 20 s, docs/decisions.md: the handle enters the "
-                   "open side at 36-39 s) and is not robust: TC never reaches the handle (its length error keeps "
-                   "the capture centre short), and with MuJoCo's contact the handle drifts out. The seed reports "
-                   "success for both controllers; ours does not reproduce that for TC.")
+        out.append(f"* {contact} contact, outcome: ARTC {_outcome(a)} ({a.get('capture_detail', '')}); "
+                   f"TC {_outcome(t)} ({t.get('capture_detail', '')}).")
+        out.append(f"* {contact} contact, target yaw at 60 s: ARTC {_fmt(a.get('target_yaw_final_deg'))} deg, TC "
+                   f"{_fmt(t.get('target_yaw_final_deg'))} deg (seed about 35 and 16 deg; 69 deg without contact).")
+    main = [by[k] for k in MAIN_CAPTURE if k in by]
+    caged = [m["variant"].label for m in main if m.get("caged")]
+    missed = [m["variant"].label for m in main if not m.get("caged")]
+    out.append(f"* Caged at the end: {', '.join(caged) or 'none'}; not caged: {', '.join(missed) or 'none'}. "
+               "Caged = the fingers at their closed limit with the handle inside the cage at every control step "
+               "since they got there; captured = caged and relative motion below 0.05 m/s and 2 deg/s at the end.")
+    lit = [by[k] for k in ("artc literal K", "tc literal K") if k in by]
+    if lit:
+        out.append("* With the seed's K read literally (N s/m, N s/rad, N m s/rad; `K_units: absolute`): " + "; ".join(
+            f"{m['variant'].label}: {_outcome(m)} ({m.get('capture_detail', '')}), target yaw "
+            f"{_fmt(m.get('target_yaw_final_deg'))} deg" for m in lit) + ". Read that way the inner loop's r "
+            "decays at K_j / M_jj = 0.011 1/s (l), 9e-4 1/s (alpha) and 0.11 1/s (psi), far slower than the "
+            "seed's own settling times; per unit mass (the default) at 0.3, 4.5 and 0.3 1/s "
+            "(docs/decisions.md, \"The units of the seed's K\").")
     out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
                "density and the control period are not given (SPEC 1.1-1.4, docs/decisions.md), so the "
-               "numbers differ; the seed's alpha band (0.01 deg) is very tight for the seed's gain K_2 = 4.5 on "
-               "Q_alpha / l (an alpha stiffness of about 2 N/rad against ~5000 kg m of inertia).")
+               "numbers differ. The settling metrics over the whole run (from a time to the end) are broken by "
+               "the grasp: once the fingers hold the handle (0.05 m behind the reference's capture point, "
+               "from the nominal d_b0 = 0.30 m against the plant's 0.25 m) the errors are set by the grip, "
+               "so the before-the-grasp columns are the ones to put beside the seed's convergence times.")
     sens = [m for m in rows if m["variant"].label.startswith("artc ") and m["variant"].label not in
-            ("artc analytic", "artc mujoco")]
+            ("artc analytic", "artc mujoco", "artc literal K")]
     if sens:
-        out.append("* RBF sensitivity (ARTC, analytic contact): " + "; ".join(
-            f"{m['variant'].label}: psi settle {_fmt(m.get('psi_settle_time_s'))} s, l settle "
-            f"{_fmt(m.get('length_settle_time_s'))} s, alpha error final {_fmt(m.get('alpha_error_final_deg'))} deg"
+        out.append("* RBF and robust-term sensitivity (ARTC, analytic contact): " + "; ".join(
+            f"{m['variant'].label}: {_outcome(m)}, l settle before the grasp "
+            f"{_fmt(m.get('length_settle_before_grasp_s'))} s, psi error final {_fmt(m.get('psi_error_final_deg'))} deg, "
+            f"target yaw {_fmt(m.get('target_yaw_final_deg'))} deg"
             for m in sens) + ".")
     return out
 
@@ -341,7 +372,9 @@ def capture_results(out: Path, runs_dir: Path, duration: float | None, echo=prin
         f"{sc.physics.integrator}, control period {sc.control.period_s:g} s, tether N = {sc.tsr.tether.n_segments} "
         f"({sc.tsr.tether.joint}), rho = {sc.tsr.tether.rho_kg_m:g} kg/m, k_g = {sc.tsr.contact.k_N_m:g} N/m. "
         f"tsrsim {vers['tsrsim']}, MuJoCo {vers['mujoco']}. Settling: errors xi_d - xi within 0.01 deg "
-        "(psi, alpha) or 0.01 m (l) from that time to the end. The seed's rows are SPEC 1.5.",
+        "(psi, alpha) or 0.01 m (l) from that time to the end; \"before the grasp\": the same up to the "
+        "first touch of the closing fingers a/b (\"grasp at\"). Gains: SPEC 1.2's, K read per unit mass "
+        "unless the run says otherwise. The seed's rows are SPEC 1.5.",
         "",
         *_capture_table(rows),
         "",

@@ -141,6 +141,10 @@ def tsr_metrics(log: LogContents) -> dict:
             out["length_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 0], 0.01)
             out["alpha_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 1], np.radians(0.01))
             out["psi_settle_before_grasp_s"] = _settle_time(tc[pre], e[pre, 2], np.radians(0.01))
+        if grasp is not None and pre.any():
+            k = int(np.nonzero(pre)[0][-1])  # the last controller step before the grasp
+            out["psi_error_at_grasp_deg"] = float(np.degrees(e[k, 2]))
+            out["length_error_at_grasp_m"] = float(e[k, 0])
         # Overshoot: the largest excursion of alpha past its reference, opposite to the initial error.
         e_a = -e[:, 1]  # alpha - alpha_d
         s0 = np.sign(e_a[0]) if e_a[0] != 0 else 1.0
