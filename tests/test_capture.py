@@ -5,8 +5,8 @@ the capture attitude; the seed's gains with K read per unit mass, docs/decisions
 of the seed's K"). What holds and is checked: the run completes, the reel tension is never
 negative, both contact models report the 7 places in one format, both controllers bring l,
 alpha and psi to the reference within the bounds below, the handle ends caged by the closed
-fingers with every controller and contact model, ARTC also ends with small relative motion
-(captured), ARTC tracks the approach more accurately than TC (the seed's claim), and the free
+fingers and with small relative motion (captured) with every controller and contact model,
+ARTC tracks the approach more accurately than TC (the seed's claim), and the free
 response runs, logs and replays exactly.
 
 Bounds (stated from the cage, not from the runs): on the approach (30 s to the first touch of
@@ -93,11 +93,9 @@ def test_handle_ends_caged(capture):
     assert m["caged"], m["capture_detail"]
 
 
-@pytest.mark.parametrize("capture", [("artc", "analytic"), ("artc", "mujoco")], indirect=True,
-                         ids=lambda p: f"{p[0]}-{p[1]}")
-def test_artc_ends_captured(capture):
-    """Caged and at rest relative to the gripper (TC's relative motion is reported in
-    docs/results.md, not asserted)."""
+def test_handle_ends_captured(capture):
+    """Caged and at rest relative to the gripper: RMS relative motion over the last second
+    below 0.05 m/s and 2 deg/s (the handle rattles in the cage at ~0.03 m/s)."""
     _, _, m = capture
     assert m["captured"], m["capture_detail"]
 

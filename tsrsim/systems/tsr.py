@@ -25,6 +25,7 @@ capture-area centre) from the active contact model.
 """
 from __future__ import annotations
 
+import collections
 import math
 
 import mujoco
@@ -38,6 +39,8 @@ from tsrsim.systems import tsr_model as tm
 COORD_NAMES = ("l", "alpha", "psi")
 ACTUATOR_NAMES = ("T", "F_x_O", "F_y_O", "tau_z")
 PLACE_NAMES = tuple(p.name for p in contact_models.TSR_PLACES)
+#: the window (s) over which the capture criterion takes the RMS relative motion
+CAPTURE_WINDOW_S = 1.0
 
 
 def params_from_scenario(sc: Scenario):
@@ -155,6 +158,8 @@ class TSRSystem:
     def _cage_reset(self) -> None:
         self._closed_since = None  # time (s) since which the fingers are at their closed limit
         self._escaped = False      # the handle was outside the cage at a step with the fingers closed
+        n = max(1, round(CAPTURE_WINDOW_S / self.scenario.control.period_s))
+        self._rel_motion = collections.deque(maxlen=n)  # (dv m/s, dw rad/s) of the last logged steps
 
     def controller_extra(self) -> dict:
         nom = self.scenario.tsr.nominal
@@ -282,6 +287,7 @@ class TSRSystem:
             "finger_ctrl": dict(zip(tm.SERVO_NAMES, d.ctrl[self._servos].tolist())),
         })
         closed, _, inside = self._cage_geometry()
+        self._rel_motion.append(self._relative_motion())
         if closed:
             if self._closed_since is None:
                 self._closed_since = t
@@ -352,23 +358,34 @@ class TSRSystem:
         ``caged``: the fingers are at their closed limit and the handle axis has been inside
         the cage (within 2 handle radii of the capture centre, in the gripper plane) at every
         logged control step since they got there. ``captured``: caged, and the relative motion
-        is small now (< 0.05 m/s, < 2 deg/s). Both are False when the steps were not logged
-        through :meth:`log_step` (which follows the cage)."""
-        m, d = self.model, self.data
+        is small: RMS over the last ``CAPTURE_WINDOW_S`` of logged steps below 0.05 m/s and
+        2 deg/s (a single sample of a handle rattling in the cage is not converged in the
+        step; docs/decisions.md). Both are False when the steps were not logged through
+        :meth:`log_step` (which follows the cage)."""
         closed, rel, inside = self._cage_geometry()
         caged = closed and inside and self._closed_since is not None and not self._escaped
-        v_rel = np.zeros(6)
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
-        v_rel[:] = self._vel6
-        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._capture_site, self._vel6, 0)
-        dv = float(np.linalg.norm(v_rel[3:5] - self._vel6[3:5]))
-        dw = abs(float(d.cvel[self._target_id][2] - d.cvel[self._gripper_id][2]))
-        slow = dv < 0.05 and dw < math.radians(2.0)
+        dv, dw = self._relative_motion()
+        hist = np.array(self._rel_motion) if self._rel_motion else np.array([[dv, dw]])
+        dv_rms, dw_rms = np.sqrt(np.mean(hist**2, axis=0))
+        slow = dv_rms < 0.05 and dw_rms < math.radians(2.0)
         g = self.finger_angles()
         since = (f", closed since {self._closed_since:.2f} s"
                  + (" (the handle left the cage since)" if self._escaped else "")) if self._closed_since is not None else ""
         detail = (f"fingers {'closed' if closed else 'open'} (gamma1 {math.degrees(g[0]):.1f} deg{since}), handle "
                   f"{math.hypot(rel[0], rel[1]) * 1000:.1f} mm from the capture centre, relative speed "
-                  f"{dv:.3f} m/s, {math.degrees(dw):.2f} deg/s")
+                  f"{dv_rms:.3f} m/s, {math.degrees(dw_rms):.2f} deg/s RMS over the last {CAPTURE_WINDOW_S:g} s "
+                  f"({dv:.3f} m/s, {math.degrees(dw):.2f} deg/s at the end)")
         return {"caged": bool(caged), "captured": bool(caged and slow), "detail": detail,
-                "distance_m": math.hypot(rel[0], rel[1]), "relative_speed_m_s": dv, "relative_rate_rad_s": dw}
+                "distance_m": math.hypot(rel[0], rel[1]), "relative_speed_rms_m_s": float(dv_rms),
+                "relative_rate_rms_rad_s": float(dw_rms), "relative_speed_m_s": dv, "relative_rate_rad_s": dw}
+
+    def _relative_motion(self) -> tuple[float, float]:
+        """(speed of the handle axis relative to the capture centre in the orbital plane, m/s;
+        |target yaw rate - gripper yaw rate|, rad/s) at the current state (forward pass done)."""
+        m, d = self.model, self.data
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._handle_site, self._vel6, 0)
+        vx, vy = self._vel6[3], self._vel6[4]
+        mujoco.mj_objectVelocity(m, d, mujoco.mjtObj.mjOBJ_SITE, self._capture_site, self._vel6, 0)
+        dv = math.hypot(vx - self._vel6[3], vy - self._vel6[4])
+        dw = abs(float(d.cvel[self._target_id][2] - d.cvel[self._gripper_id][2]))
+        return dv, dw
