@@ -334,7 +334,8 @@ def _capture_sentences(rows) -> list[str]:
     missed = [m["variant"].label for m in main if not m.get("caged")]
     out.append(f"* Caged at the end: {', '.join(caged) or 'none'}; not caged: {', '.join(missed) or 'none'}. "
                "Caged = the fingers at their closed limit with the handle inside the cage at every control step "
-               "since they got there; captured = caged and relative motion below 0.05 m/s and 2 deg/s at the end.")
+               "since they got there; captured = caged and the RMS relative motion over the last 1 s below 0.05 m/s and "
+               "2 deg/s.")
     lit = [by[k] for k in ("artc literal K", "tc literal K") if k in by]
     if lit:
         out.append("* With the seed's K read literally (N s/m, N s/rad, N m s/rad; `K_units: absolute`): " + "; ".join(
@@ -346,9 +347,12 @@ def _capture_sentences(rows) -> list[str]:
     out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
                "density and the control period are not given (SPEC 1.1-1.4, docs/decisions.md), so the "
                "numbers differ. The settling metrics over the whole run (from a time to the end) are broken by "
-               "the grasp: once the fingers hold the handle (0.05 m behind the reference's capture point, "
-               "from the nominal d_b0 = 0.30 m against the plant's 0.25 m) the errors are set by the grip, "
-               "so the before-the-grasp columns are the ones to put beside the seed's convergence times.")
+               "the grasp: once the fingers hold the handle (about 30 mm ahead of the capture centre, while the "
+               "reference, computed with the nominal d_b0 = 0.30 m against the plant's 0.25 m, asks for 50 mm) "
+               "the errors are set by the grip, so the before-the-grasp columns are the ones to put beside the "
+               "seed's convergence times. Neither law holds psi within 0.01 deg up to the grasp: ARTC passes "
+               "through the band and drifts out of it, TC keeps a yaw offset of a few degrees from the tension "
+               "floor's couple (docs/decisions.md, \"The units of the seed's K\").")
     sens = [m for m in rows if m["variant"].label.startswith("artc ") and m["variant"].label not in
             ("artc analytic", "artc mujoco", "artc literal K")]
     if sens:
