@@ -284,18 +284,19 @@ def test_tc_converges_on_the_actual_gripper():
 RHO_DIST = np.array((0.05, 0.005, 0.05))  # N, N, N m: beyond the robust term's 0.02 in l and psi
 
 
-def test_artc_drives_r_into_the_lyapunov_bound():
+@pytest.mark.parametrize("units,r_b_range", [("absolute", (0.05, 0.07)), ("per_unit_mass", (0.03, 0.04))])
+def test_artc_drives_r_into_the_lyapunov_bound(units, r_b_range):
     """Plant = nominal model + a known constant uncertainty rho (seed form). The ideal weights
     for it (minimum norm, exact at the settling point Y*) give r_b (controllers.artc); r must
-    end inside it, TC's r must not, and |Theta_hat|_F stays below Phi_sup / k_rho."""
-    gains = ARTCGains()
-    Y0 = np.concatenate((XI_REF, np.zeros(3)))
-    ctrl = ARTCController(gains, NOMINAL, H, DT, rbf_from_gains(gains, Y0))
+    end inside it, TC's r must not, and |Theta_hat|_F stays below Phi_sup / k_rho. For both
+    readings of K (r_b 0.058 literal, 0.036 per unit mass)."""
+    ctrl = controllers.make("artc", context({"K_units": units}))
+    gains = ctrl.gains
     ts, xs, rs, ths = simulate(ctrl, NOMINAL, 60.0, rho_dist=RHO_DIST)
     phi_star = ctrl.rbf.phi(XI_REF, np.zeros(3)).copy()
     Theta_star = np.outer(phi_star, RHO_DIST) / (phi_star @ phi_star)
     r_b = ultimate_bound(gains, XI_REF[0], Theta_star)
-    assert 0.05 < r_b < 0.07
+    assert r_b_range[0] < r_b < r_b_range[1]
     # the argument's assumption |delta| <= eta_delta holds where the loop settles
     delta = RHO_DIST - Theta_star.T @ ctrl.rbf.phi(xs[-1, :3], xs[-1, 3:])
     assert np.all(np.abs(delta) <= gains.eta_delta)
@@ -303,7 +304,7 @@ def test_artc_drives_r_into_the_lyapunov_bound():
     assert r_norm[ts >= 50.0].max() < r_b / 20.0
     assert ths.max() <= ctrl.rbf.phi_sup() / gains.k_rho
     assert 0.0 < ths[-1] < 0.1  # it learned something, far from the leakage bound
-    tc = TCController(TCGains(), NOMINAL, H, DT)
+    tc = controllers.make("tc", context({"K_units": units}))
     _, _, rs_tc, _ = simulate(tc, NOMINAL, 60.0, rho_dist=RHO_DIST)
     assert np.linalg.norm(rs_tc, axis=1)[ts >= 50.0].min() > r_b  # without adaptation: outside
 
