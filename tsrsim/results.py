@@ -217,6 +217,16 @@ CAPTURE_KEYS = ("psi_settle_time_s", "alpha_settle_time_s", "alpha_overshoot_deg
 
 
 MAIN_CAPTURE = ("artc analytic", "tc analytic", "artc mujoco", "tc mujoco")
+#: (label, overrides) of the model-sensitivity rows: tether density and discretisation, 3-D
+#: chain, friction in MuJoCo's contact
+MODEL_SENSITIVITY = (
+    ("rho=0.005", ("tsr.tether.rho_kg_m=0.005",)),
+    ("rho=0.02", ("tsr.tether.rho_kg_m=0.02",)),
+    ("N=10", ("tsr.tether.n_segments=10",)),
+    ("N=40", ("tsr.tether.n_segments=40",)),
+    ("ball joints", ("tsr.tether.joint=ball",)),
+    ("mujoco friction=0.3", ("tsr.contact.model=mujoco", "tsr.contact.friction=0.3")),
+)
 
 
 def capture_variants() -> list[Variant]:
@@ -236,6 +246,11 @@ def capture_variants() -> list[Variant]:
                           ("artc no adaptation", "{F_rho: 1.0e-12}"), ("artc no robust term", "{eta_delta: 0.0}")):
         out.append(Variant("vbar_capture", label, ("controller.name=artc", f"controller.params={params}",
                                                     "tsr.contact.model=analytic")))
+    # Model sensitivity (choices of ours the seed does not fix): both laws, analytic contact unless stated.
+    for ctrl in ("artc", "tc"):
+        for label, extra in MODEL_SENSITIVITY:
+            out.append(Variant("vbar_capture", f"{ctrl} {label}", (f"controller.name={ctrl}", "controller.params={}",
+                                                                    *extra)))
     out.append(Variant("vbar_capture", "none analytic", ("controller.name=none", "controller.params={}",
                                                          "tsr.contact.model=analytic")))
     return out
@@ -353,8 +368,15 @@ def _capture_sentences(rows) -> list[str]:
                "seed's convergence times. Neither law holds psi within 0.01 deg up to the grasp: ARTC passes "
                "through the band and drifts out of it, TC keeps a yaw offset of a few degrees from the tension "
                "floor's couple (docs/decisions.md, \"The units of the seed's K\").")
+    model_labels = {f"{c} {lab}" for c in ("artc", "tc") for lab, _ in MODEL_SENSITIVITY}
+    msens = [m for m in rows if m["variant"].label in model_labels]
+    if msens:
+        out.append("* Model sensitivity (the tether density, the number of segments, a 3-D chain of ball joints, "
+                   "friction 0.3 in MuJoCo's contact): " + "; ".join(
+                       f"{m['variant'].label}: {_outcome(m)}, target yaw {_fmt(m.get('target_yaw_final_deg'))} deg, "
+                       f"l settle before the grasp {_fmt(m.get('length_settle_before_grasp_s'))} s" for m in msens) + ".")
     sens = [m for m in rows if m["variant"].label.startswith("artc ") and m["variant"].label not in
-            ("artc analytic", "artc mujoco", "artc literal K")]
+            ("artc analytic", "artc mujoco", "artc literal K") and m["variant"].label not in model_labels]
     if sens:
         out.append("* RBF and robust-term sensitivity (ARTC, analytic contact): " + "; ".join(
             f"{m['variant'].label}: {_outcome(m)}, l settle before the grasp "
