@@ -100,6 +100,17 @@ def test_handle_ends_captured(capture):
     assert m["captured"], m["capture_detail"]
 
 
+def test_cage_criterion_sees_a_handle_that_left(tmp_path):
+    """The criterion can fail: with the literal reading of K (docs/decisions.md) ARTC brings the
+    handle into the closing fingers, which push it out; at 60 s the fingers are closed and the
+    handle is outside, and it was outside at steps while they were closed."""
+    sc = load_scenario("vbar_capture", ["controller.name=artc", "controller.params={K_units: absolute}"])
+    Simulation(sc).run(tmp_path / "literal.mcap")
+    m = summarize(tmp_path / "literal.mcap")
+    assert not m["caged"] and not m["captured"]
+    assert "fingers closed" in m["capture_detail"] and "the handle left the cage since" in m["capture_detail"]
+
+
 @pytest.mark.parametrize("contact", ["analytic", "mujoco"])
 def test_artc_tracks_the_approach_better_than_tc(contact, tmp_path):
     """The seed's claim (SPEC 1.5), on the approach: ARTC's l settles first (0.01 m band) and its
