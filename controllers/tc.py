@@ -23,10 +23,13 @@ Per control period, from a :class:`~controllers.base.TSRMeasurement` ``m``:
 5. allocation (:mod:`controllers.allocator`, nominal model): ``u = (T, F_x_O, F_y_O, tau_z)``.
 
 With a perfect model the closed loop is ``M r' + (N + K) r = 0`` (seed form): r decays at
-about ``K_j / M_jj``, i.e. ``0.3 / 25`` (l), ``4.5 / (25 l)`` (alpha: 1e-3 1/s at 200 m) and
-``0.3 / 2.6`` (psi) per second with the seed's gains. The alpha loop is therefore mainly a
-damper on alpha' (``M0 Lambda e'``), with a very weak stiffness ``K_2 Lambda_2 = 2.25 N/rad``
-on ``Q_alpha / l``; see docs/decisions.md, "TSR capture control".
+about ``K_j / M_jj``. The seed's ``K = (0.3, 4.5, 0.3)`` has no units. Read literally (N s/m,
+N s/rad, N m s/rad: ``K_units: absolute``, and what :class:`TCController` takes) that is
+``0.3 / 27`` (l), ``4.5 / 5087`` (alpha: 9e-4 1/s at 200 m) and ``0.3 / 2.6`` (psi) per second,
+far slower than the seed's own settling times; the factories (``controllers.make("tc" | "artc")``)
+read it per unit mass by default (``K_units: per_unit_mass``): ``K * diag(M0)`` at the desired
+state at t = 0, so r decays at 0.3, 4.5 and 0.3 1/s (:func:`build_parts`; docs/decisions.md,
+"The units of the seed's K").
 
 ``step`` must be called once per control period (the impedance filters are discretised for
 it): consecutive times differ by ``control_dt`` (checked, relative tolerance 1e-6).
