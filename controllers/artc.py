@@ -57,7 +57,9 @@ using :math:`\tilde\theta_j^T\hat\theta_j \le |\tilde\theta_j|(|\theta^*_j| - |\
     \|r\| > r_b = \frac{k_\rho B + \sqrt{k_\rho^2 B^2 + 4\kappa C}}{2\kappa}
 
 (:func:`ultimate_bound`). Seed values: :math:`\kappa = 0.3`, :math:`C = 10^{-3}` at l = 198 m, so
-:math:`r_b \ge 0.058` (the :math:`k_\rho B` part is tiny). Like the seed's, this is the set
+:math:`r_b \ge 0.058` with K read literally (the :math:`k_\rho B` part is tiny); with K read per
+unit mass (the factory's default, :func:`controllers.tc.build_parts`) :math:`\kappa = 0.78` and
+:math:`r_b = 0.036`. Like the seed's, this is the set
 outside which V decreases; the level set of V that contains it (the strict ultimate bound) is
 larger by the spread of :math:`M_{s0}` and the weight-error term.
 """
