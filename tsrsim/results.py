@@ -330,6 +330,11 @@ def _capture_sentences(rows) -> list[str]:
                    f"{_fmt(a.get('psi_error_at_grasp_deg'))} deg, e_l {_fmt(a.get('length_error_at_grasp_m'))} m at "
                    f"{_fmt(a.get('grasp_time_s'))} s; TC e_psi {_fmt(t.get('psi_error_at_grasp_deg'))} deg, e_l "
                    f"{_fmt(t.get('length_error_at_grasp_m'))} m at {_fmt(t.get('grasp_time_s'))} s.")
+        def places(m):
+            cc = {k: v for k, v in (m.get("contact_count") or {}).items() if v}
+            return ", ".join(f"{k} {v}" for k, v in sorted(cc.items(), key=lambda kv: -kv[1])) or "none"
+        out.append(f"* {contact} contact, contacts by place (onsets): ARTC {places(a)}; TC {places(t)} (the seed: "
+                   "mainly a0a1, b0b1, c1c2).")
         la = sum((a.get("contact_count_after_20s") or {}).values())
         lt = sum((t.get("contact_count_after_20s") or {}).values())
         if sum((t.get("contact_count") or {}).values()) == 0:
