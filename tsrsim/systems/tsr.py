@@ -287,13 +287,14 @@ class TSRSystem:
             "finger_ctrl": dict(zip(tm.SERVO_NAMES, d.ctrl[self._servos].tolist())),
         })
         closed, _, inside = self._cage_geometry()
-        self._rel_motion.append(self._relative_motion())
-        if closed:
+        if closed:  # follow the cage (only then does the outcome need the relative motion)
             if self._closed_since is None:
                 self._closed_since = t
             self._escaped |= not inside
-        else:
+            self._rel_motion.append(self._relative_motion())
+        elif self._closed_since is not None:
             self._closed_since, self._escaped = None, False
+            self._rel_motion.clear()
         rep = self._report if self._report is not None else self.contact.report(m, d)
         log.write(self._ch_contact, t_ns, {
             "t": t,
@@ -358,9 +359,9 @@ class TSRSystem:
         ``caged``: the fingers are at their closed limit and the handle axis has been inside
         the cage (within 2 handle radii of the capture centre, in the gripper plane) at every
         logged control step since they got there. ``captured``: caged, and the relative motion
-        is small: RMS over the last ``CAPTURE_WINDOW_S`` of logged steps below 0.05 m/s and
-        2 deg/s (a single sample of a handle rattling in the cage is not converged in the
-        step; docs/decisions.md). Both are False when the steps were not logged through
+        is small: RMS over the last ``CAPTURE_WINDOW_S`` of logged steps (or since the fingers
+        closed, if later) below 0.05 m/s and 2 deg/s (a single sample of a handle rattling in
+        the cage is not converged in the step; docs/decisions.md). Both are False when the steps were not logged through
         :meth:`log_step` (which follows the cage)."""
         closed, rel, inside = self._cage_geometry()
         caged = closed and inside and self._closed_since is not None and not self._escaped
