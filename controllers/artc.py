@@ -78,10 +78,10 @@ from controllers.tc import (
     TCController,
     TCGains,
     build_parts,
+    initial_desired_state,
     scalar_field,
     vec3_field,
 )
-from controllers.tsr_reference import capture_pose, reference
 
 __all__ = ["ARTCController", "ARTCGains", "adaptive_step", "rbf_from_gains", "ultimate_bound"]
 
@@ -219,9 +219,7 @@ class ARTCController(TCController):
 
 def operating_point(context: ControllerContext, nominal, h) -> np.ndarray:
     """``Y_0`` of the RBF input: the desired state at t = 0 (no contact) with zero rates."""
-    x_r, xd_r, xdd_r = capture_pose(context.initial)
-    xi_r, _, _ = reference(x_r, xd_r, xdd_r, nominal.d_b, h)
-    return np.concatenate((xi_r, np.zeros(3)))
+    return np.concatenate((initial_desired_state(context, nominal, h), np.zeros(3)))
 
 
 @register("artc", systems=("tsr",), summary="adaptive robust target capture control, the seed's law (eq. 9.37-9.42)")

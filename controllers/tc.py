@@ -780,6 +780,14 @@ def nominal_from_context(context: ControllerContext) -> tuple[TSRParams, np.ndar
 K_UNITS = ("per_unit_mass", "absolute")
 
 
+def initial_desired_state(context: ControllerContext, nominal: TSRParams, h) -> np.ndarray:
+    """``xi_d`` at t = 0 with no contact: the reference (9.43-9.46) of ``context.initial``'s
+    capture pose with the nominal ``d_b0`` and ``h``."""
+    x_r, xd_r, xdd_r = capture_pose(context.initial)
+    xi_r, _, _ = reference(x_r, xd_r, xdd_r, nominal.d_b, h)
+    return xi_r
+
+
 def nominal_mass_diagonal(xi_ref, nominal: TSRParams) -> np.ndarray:
     """``diag(M0(xi_ref))`` of the seed-form nominal model at rest (kg, kg m (the alpha row is
     divided by l), kg m^2): the factor from a per-unit-mass K (1/s) to an absolute one."""
@@ -823,8 +831,7 @@ def build_parts(context: ControllerContext, gains_cls, controller: str):
     gains = gains_cls.from_params(g)
     nominal, h = nominal_from_context(context)
     if units == "per_unit_mass":  # K (1/s) times the nominal masses at the desired state at t = 0
-        x_r, xd_r, xdd_r = capture_pose(context.initial)
-        xi_ref, _, _ = reference(x_r, xd_r, xdd_r, nominal.d_b, h)
+        xi_ref = initial_desired_state(context, nominal, h)
         gains = dataclasses.replace(gains, K=gains.K * nominal_mass_diagonal(xi_ref, nominal))
     impedance = ImpedanceFilter(ImpedanceGains.from_params(imp), context.control_dt, N_PLACES)
     allocator = Allocator(nominal, AllocatorLimits.from_params(lim))
