@@ -17,7 +17,7 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation, recorded_measurements  # noqa: E402
+from tsrsim.core.loop import Simulation, recorded_measurements  # noqa: E402
 
 
 def _best_per_call(fn, seen, repeat, reset):

@@ -30,7 +30,7 @@ import mujoco
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation  # noqa: E402
+from tsrsim.core.loop import Simulation  # noqa: E402
 
 
 def cpu_time() -> float:

@@ -30,7 +30,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.io.log import LogWriter, read_log  # noqa: E402
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation  # noqa: E402
+from tsrsim.core.loop import Simulation  # noqa: E402
 
 
 def writer_alone(source: str, path: str) -> tuple[float, int, int]:

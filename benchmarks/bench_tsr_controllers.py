@@ -21,7 +21,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.sim import Simulation, recorded_measurements  # noqa: E402
+from tsrsim.core.loop import Simulation, recorded_measurements  # noqa: E402
 
 
 def _best(controller, seen, repeat: int) -> tuple[float, float, list[np.ndarray]]:

@@ -29,7 +29,7 @@ class ControllerContext:
     """Everything a controller factory may use to build itself.
 
     Attributes:
-      system: system name ("dual_arm", "tsr").
+      system: the scenario's system name (tsrsim.systems).
       coord_names: names of the controlled coordinates, in measurement order.
       actuator_names: names of the actuators, in command order.
       control_dt: control period, s.
@@ -56,8 +56,11 @@ class _Entry:
 
 _REGISTRY: dict[str, _Entry] = {}
 
-# Modules imported lazily by available()/make(); each calls register() at import.
-_BUILTIN_MODULES = ("controllers.zero", "controllers.tde", "controllers.tde_asmc", "controllers.tc", "controllers.artc")
+#: Laws for every system; each system's plug-in names the modules of its own laws
+#: (tsrsim.systems.SystemPlugin.controllers). Imported lazily by available()/make(); each
+#: module calls register() at import.
+_COMMON_MODULES = ("controllers.zero",)
+ANY_SYSTEM = "*"
 
 
 class UnknownControllerError(KeyError):
@@ -65,7 +68,8 @@ class UnknownControllerError(KeyError):
 
 
 def register(name: str, systems: tuple[str, ...], summary: str):
-    """Decorator registering ``factory(context) -> Controller`` under ``name``."""
+    """Decorator registering ``factory(context) -> Controller`` under ``name`` for the named
+    ``systems`` (``("*",)``: every system)."""
 
     def deco(factory):
         _REGISTRY[name] = _Entry(factory, tuple(systems), summary)
@@ -74,30 +78,30 @@ def register(name: str, systems: tuple[str, ...], summary: str):
     return deco
 
 
-def _load_builtins() -> None:
-    for mod in _BUILTIN_MODULES:
-        try:
-            importlib.import_module(mod)
-        except ModuleNotFoundError as exc:  # a law not written yet
-            if exc.name != mod:
-                raise
+def _load_builtins(system: str | None = None) -> None:
+    """Import the common laws and those of ``system`` (every registered system if None)."""
+    from tsrsim import systems
+
+    names = systems.available() if system is None else ([system] if system in systems.available() else [])
+    for mod in _COMMON_MODULES + tuple(m for n in names for m in systems.get(n).controllers):
+        importlib.import_module(mod)
+
+
+def _for(entry: _Entry, system: str | None) -> bool:
+    return system is None or system in entry.systems or ANY_SYSTEM in entry.systems
 
 
 def available(system: str | None = None) -> dict[str, str]:
     """Registered controller names (for ``system`` if given) with one-line summaries."""
-    _load_builtins()
-    return {
-        n: e.summary
-        for n, e in sorted(_REGISTRY.items())
-        if system is None or system in e.systems
-    }
+    _load_builtins(system)
+    return {n: e.summary for n, e in sorted(_REGISTRY.items()) if _for(e, system)}
 
 
 def make(name: str, context: ControllerContext) -> Controller:
     """Build the controller ``name`` for ``context``."""
-    _load_builtins()
+    _load_builtins(context.system)
     entry = _REGISTRY.get(name)
-    if entry is None or context.system not in entry.systems:
+    if entry is None or not _for(entry, context.system):
         choices = ", ".join(available(context.system)) or "none"
         raise UnknownControllerError(
             f"unknown controller {name!r} for system {context.system!r}; expected one of: {choices}"

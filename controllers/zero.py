@@ -24,7 +24,7 @@ class ZeroController:
         return {}
 
 
-@register("none", systems=("dual_arm", "tsr"), summary="zero commands (free response)")
+@register("none", systems=("*",), summary="zero commands (free response)")
 def _make(context: ControllerContext) -> ZeroController:
     if context.params:
         raise ValueError(f"controller 'none' takes no params, got {sorted(context.params)}")

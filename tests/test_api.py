@@ -32,7 +32,7 @@ def test_import_and_version_load_nothing_heavy():
 def test_names_are_exported_lazily():
     assert set(tsrsim.__all__) <= set(dir(tsrsim))
     from tsrsim.scenario import load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.core.loop import Simulation
 
     assert tsrsim.load_scenario is load_scenario and tsrsim.Simulation is Simulation
     with pytest.raises(AttributeError):

@@ -13,7 +13,7 @@ import pytest
 from tsrsim.cli import main
 from tsrsim.paths import bundled_scenarios
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 
 _DIR = Path(__file__).resolve().parents[1] / "scenarios"
 _FILES = sorted(_DIR.glob("*.yaml"))

@@ -22,11 +22,11 @@ import numpy as np
 import pytest
 
 from tsrsim.io.log import read_log
-from tsrsim.replay import replay
+from tsrsim.analysis.replay import replay
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
-from tsrsim.summary import summarize
-from tsrsim.systems.tsr_model import segment_axial_forces
+from tsrsim.core.loop import Simulation
+from tsrsim.analysis.summary import summarize
+from tsrsim.systems.tsr.model import segment_axial_forces
 
 PLACES = {"a0a1", "a1a2", "b0b1", "b1b2", "c0c1", "c1c2", "front_plane"}
 

@@ -13,17 +13,17 @@ import pytest
 from scipy.integrate import solve_ivp
 
 import controllers
-import controllers.artc  # noqa: F401  (registers "artc"; not yet in controllers._BUILTIN_MODULES)
-import controllers.tc  # noqa: F401  (registers "tc")
+import controllers.tsr.artc  # noqa: F401  (registers "artc"; not yet in controllers._BUILTIN_MODULES)
+import controllers.tsr.tc  # noqa: F401  (registers "tc")
 from controllers import ControllerContext
-from controllers.allocator import ACTUATOR_NAMES, Allocator, AllocatorLimits
-from controllers.artc import ARTCController, ARTCGains, adaptive_step, rbf_from_gains, ultimate_bound
+from controllers.tsr.allocator import ACTUATOR_NAMES, Allocator, AllocatorLimits
+from controllers.tsr.artc import ARTCController, ARTCGains, adaptive_step, rbf_from_gains, ultimate_bound
 from controllers.base import TSRMeasurement
-from controllers.impedance import ImpedanceFilter, ImpedanceGains
-from controllers.rbf import RBFNetwork, grid_centres
-from controllers.tc import COORD_NAMES, TCController, TCGains, nominal_mass_diagonal
-from controllers.tsr_reference import reference
-from tsrsim.tsr.reduced_model import (
+from controllers.tsr.impedance import ImpedanceFilter, ImpedanceGains
+from controllers.tsr.rbf import RBFNetwork, grid_centres
+from controllers.tsr.tc import COORD_NAMES, TCController, TCGains, nominal_mass_diagonal
+from controllers.tsr.reference import reference
+from tsrsim.systems.tsr.reduced_model import (
     TSRParams,
     forward_dynamics,
     generalized_force,
@@ -288,7 +288,7 @@ RHO_DIST = np.array((0.05, 0.005, 0.05))  # N, N, N m: beyond the robust term's 
 @pytest.mark.parametrize("units,r_b_range", [("absolute", (0.05, 0.07)), ("per_unit_mass", (0.03, 0.04))])
 def test_artc_drives_r_into_the_lyapunov_bound(units, r_b_range):
     """Plant = nominal model + a known constant uncertainty rho (seed form). The ideal weights
-    for it (minimum norm, exact at the settling point Y*) give r_b (controllers.artc); r must
+    for it (minimum norm, exact at the settling point Y*) give r_b (controllers.tsr.artc); r must
     end inside it, TC's r must not, and |Theta_hat|_F stays below Phi_sup / k_rho. For both
     readings of K (r_b 0.058 literal, 0.036 per unit mass)."""
     ctrl = controllers.make("artc", context({"K_units": units}))

@@ -14,12 +14,12 @@ import numpy as np
 import pytest
 from scipy.optimize import lsq_linear
 
-from tsrsim.contact import (
+from tsrsim.systems.tsr.contact import (
     MIN_IMPEDANCE, TSR_PLACES, AnalyticContact, ContactPlace, MujocoContact, PlaneFace,
     add_mujoco_pairs, closest_points_segments, contact_mass, disable_mujoco_pairs,
     mujoco_contact_params,
 )
-from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
+from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 
 K_G = 500.0          # N/m, docs/model/parameters.md
 R_T, HL_T = 0.05, 0.15

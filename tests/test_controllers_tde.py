@@ -17,9 +17,9 @@ from scipy.integrate import quad
 
 import controllers
 from controllers import ControllerContext, JointMeasurement
-from controllers.desired_motion import QuinticRateDecay
-from controllers.tde import COORD_NAMES, TDEController, TDEGains
-from controllers.tde_asmc import (
+from controllers.dual_arm.desired_motion import QuinticRateDecay
+from controllers.dual_arm.tde import COORD_NAMES, TDEController, TDEGains
+from controllers.dual_arm.tde_asmc import (
     GAIN_SETS,
     TDEASMCController,
     TDEASMCGains,

@@ -12,8 +12,8 @@ import pytest
 
 from tsrsim.io.log import read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
-from tsrsim.summary import summarize
+from tsrsim.core.loop import Simulation
+from tsrsim.analysis.summary import summarize
 
 
 @pytest.fixture(scope="module", params=["detumble", "detumble_case_e"])

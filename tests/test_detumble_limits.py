@@ -26,11 +26,11 @@ import numpy as np
 import pytest
 
 from controllers import ControllerContext, JointMeasurement
-from controllers.desired_motion import BudgetedRateDecay, QuinticRateDecay
-from controllers.tde import COORD_NAMES, TDEGains, TorqueBudgetWarning
+from controllers.dual_arm.desired_motion import BudgetedRateDecay, QuinticRateDecay
+from controllers.dual_arm.tde import COORD_NAMES, TDEGains, TorqueBudgetWarning
 from tsrsim.io.log import read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 
 DURATION = 300.0
 EVERY = 10  # control steps per block (0.05 s)
@@ -191,7 +191,7 @@ def test_requested_T_d_kept_when_told_and_warned():
 
 # ------------------------------------------------------------------ the adaptive law, alone
 def _asmc(anti_windup, k_max=None):
-    from controllers.tde_asmc import TDEASMCController, TDEASMCGains
+    from controllers.dual_arm.tde_asmc import TDEASMCController, TDEASMCGains
 
     params = {"gain_set": "seed", "anti_windup": anti_windup}
     if k_max is not None:
@@ -244,7 +244,7 @@ def test_k_max_defaults_from_the_torque_limits():
 @pytest.mark.parametrize("params, key", [({"k_max": [-1.0] * 7}, "k_max"), ({"k_max": [1.0] * 6}, "k_max"),
                                          ({"k_max": "big"}, "k_max"), ({"anti_windup": "yes"}, "anti_windup")])
 def test_bad_new_gains_are_rejected(params, key):
-    from controllers.tde_asmc import TDEASMCGains
+    from controllers.dual_arm.tde_asmc import TDEASMCGains
 
     with pytest.raises(ValueError, match=f"'{key}'"):
         TDEASMCGains.from_params(params)

@@ -19,7 +19,7 @@ from tsrsim.cli import main
 from tsrsim.errors import SimulationError
 from tsrsim.io.log import read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 
 BOUND = mujoco.mjMAXVAL  # 1e10: what MuJoCo itself calls a huge value (ctrl, qpos, qvel, qacc)
 HUGE_K = "controller.params.K_lambda=[" + ",".join(["1e300"] * 7) + "]"

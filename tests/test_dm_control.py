@@ -11,7 +11,7 @@ dm_mujoco = pytest.importorskip("dm_control.mujoco")
 
 from tsrsim.paths import models_dir  # noqa: E402
 from tsrsim.scenario import load_scenario  # noqa: E402
-from tsrsim.systems.dual_arm import ALL_JOINTS, DualArmSystem  # noqa: E402
+from tsrsim.systems.dual_arm.system import ALL_JOINTS, DualArmSystem  # noqa: E402
 
 
 def test_dual_arm_named_state_matches_tsrsim():

@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
-from tsrsim.systems.dual_arm import DualArmSystem
+from tsrsim.core.loop import Simulation
+from tsrsim.systems.dual_arm.system import DualArmSystem
 
 # docs/model/dual-arm.md-2.2, written out here independently of the MJCF.
 M_BASE, I_BASE, B0 = 40.0, 44.0, 0.3

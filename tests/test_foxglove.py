@@ -2,7 +2,7 @@
 
 * ``/scene`` holds every geom MuJoCo itself draws by default, with its type, size, pose and
   colour. The reference is MuJoCo's own abstract visualisation (``mjv_updateScene`` with a
-  default ``mjvOption``), which shares no code with :mod:`tsrsim.visual`: its geom list, each
+  default ``mjvOption``), which shares no code with :mod:`tsrsim.io.scene`: its geom list, each
   geom's world pose, size and rgba. Checked for every bundled scenario (from a short real run)
   and for a hand-built model with every geom type.
 * Every message of a real log validates against the JSON schema the log embeds for its channel,
@@ -25,8 +25,8 @@ from mcap.reader import make_reader
 from foxglove_official import official_errors
 from tsrsim.io.log import read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
-from tsrsim.visual import PLANE_THICKNESS_M, BodyFrames
+from tsrsim.core.loop import Simulation
+from tsrsim.io.scene import PLANE_THICKNESS_M, BodyFrames
 
 ROOT = Path(__file__).resolve().parents[1]
 SCENARIOS = sorted(p.stem for p in (ROOT / "scenarios").glob("*.yaml"))
@@ -265,8 +265,8 @@ def test_every_geom_type_against_mujoco():
 # --------------------------------------------------------------------------- schemas
 def _tsrsim_json_schemas(name: str) -> dict:
     """The JSON schemas tsrsim documents its protobuf channels with, by topic."""
-    from tsrsim import schemas
-    from tsrsim.systems.dual_arm import ACTUATOR_NAMES, ALL_JOINTS
+    from tsrsim.io import schemas
+    from tsrsim.systems.dual_arm.system import ACTUATOR_NAMES, ALL_JOINTS
 
     return {"/dual_arm/state": schemas.named_state_schema(ALL_JOINTS),
             "/dual_arm/command": schemas.named_command_schema(ACTUATOR_NAMES),

@@ -31,7 +31,7 @@ from mcap.reader import make_reader
 from tsrsim.errors import LogError
 from tsrsim.io.log import RUN_EPOCH_NS, LogWriter, read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -284,7 +284,7 @@ def test_signals_exit_130_with_a_complete_file(tmp_path, sig):
 _KILL_SCRIPT = """
 import sys
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 sim = Simulation(load_scenario("detumble"))
 step = sim.controller.step
 def stepping(t, m):
@@ -351,7 +351,7 @@ def test_a_hung_disk_does_not_keep_ctrl_c_waiting(tmp_path):
 def test_summary_of_a_300_s_log_reads_in_bounded_memory(tmp_path):
     path = tmp_path / "long.mcap"
     assert Simulation(load_scenario("detumble")).run(path, duration=300.0).status == "completed"
-    from tsrsim.summary import summarize
+    from tsrsim.analysis.summary import summarize
 
     tracemalloc.start()
     out = summarize(path)

@@ -12,7 +12,7 @@ from tsrsim.cli import main
 from tsrsim.errors import ScenarioError
 from tsrsim.io.log import read_log
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
+from tsrsim.core.loop import Simulation
 
 
 def _embedded(path) -> dict:
@@ -100,7 +100,7 @@ def test_compare_contact_on_a_dual_arm_scenario_is_refused(tmp_path, capsys):
 
 
 def test_compare_controller_variants_keep_set_params(tmp_path):
-    from tsrsim.compare import load_variants
+    from tsrsim.analysis.compare import load_variants
 
     (label_a, a), (label_b, b) = load_variants(
         "detumble", [("controller=tde", "tde", []), ("controller=tde_asmc", "tde_asmc", [])],
@@ -175,12 +175,16 @@ def test_duplicate_keys_in_a_set_value():
 def test_every_key_of_validate_keys_is_settable_on_its_system(capsys):
     """Each leaf key `validate --keys` lists, set to its listed default, is accepted by --set on a
     scenario of the system it belongs to (the other system's keys are refused)."""
-    from tsrsim.config import describe
+    from tsrsim.scenario.typed import describe
     from tsrsim.scenario import Scenario
+
+    from tsrsim import systems
 
     assert main(["validate", "--keys"]) == 0
     printed = [line.split()[0] for line in capsys.readouterr().out.splitlines() if line.strip()]
     rows = describe(Scenario)
+    for name in ("dual_arm", "tsr"):  # each system's block, from its plug-in
+        rows += [(name, "mapping", None, "")] + describe(systems.get(name).config, name)
     assert printed == [key for key, *_ in rows]
     for key, tp, default, _ in rows:
         if tp == "mapping" and key != "controller.params" or default == "(required)":

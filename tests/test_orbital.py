@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
+from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 
 W = 0.001033
 
@@ -180,7 +180,7 @@ def test_subtree_projection_equals_mj_applyFT_per_body(scenario):
     body of the 20-segment tether too) gives the generalized forces of one mj_applyFT per
     body (what MuJoCo does with xfrc_applied), at random states, to 1e-12 of their scale."""
     from tsrsim.scenario import load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.core.loop import Simulation
 
     sim = Simulation(load_scenario(scenario, ["orbit.enabled=true"]))
     m, d = sim.model, sim.data

@@ -5,7 +5,7 @@ The bundled handle (half-length 0.15 m) is longer than the palm face (half-heigh
 the analytic model must measure the penetration over the face's interior, not from the two
 axis end points only. The reference penetrations below come from an independent NumPy
 computation (the signed distance of a box, sampled densely along the handle axis), sharing
-no code with ``tsrsim.contact``.
+no code with ``tsrsim.systems.tsr.contact``.
 """
 from __future__ import annotations
 
@@ -15,9 +15,9 @@ import mujoco
 import numpy as np
 import pytest
 
-from tsrsim.contact import TSR_PLACES, AnalyticContact, MujocoContact
+from tsrsim.systems.tsr.contact import TSR_PLACES, AnalyticContact, MujocoContact
 from tsrsim.scenario import load_scenario
-from tsrsim.systems.tsr import TSRSystem
+from tsrsim.systems.tsr.system import TSRSystem
 
 PALM = TSR_PLACES[-1]
 assert PALM.name == "front_plane"

@@ -8,10 +8,10 @@ import numpy as np
 import pytest
 from matplotlib.image import imread
 
-from tsrsim import plotting
+from tsrsim.analysis import plotting
 from tsrsim.errors import LogError, TsrsimError
 from tsrsim.io.log import LogWriter
-from tsrsim.plotting import load_runs, plot_logs, plot_runs, register_figure
+from tsrsim.analysis.plotting import load_runs, plot_logs, plot_runs, register_figure
 
 ROOT = Path(__file__).resolve().parents[1]
 SINGLE = ["fig3_base.png", "fig4_target.png", "fig5_momentum.png", "fig6_arm_a.png", "fig7_arm_b.png",
@@ -22,7 +22,7 @@ NONE = ["duration_s=0.5", "controller.name=none", "controller.params={}"]
 
 def _run(path: Path, overrides: list[str]) -> Path:
     from tsrsim.scenario import load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.core.loop import Simulation
 
     result = Simulation(load_scenario("detumble", overrides)).run(path)
     assert result.status == "completed"

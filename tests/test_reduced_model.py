@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsrsim.tsr import reduced_model as rm
+from tsrsim.systems.tsr import reduced_model as rm
 
 W0 = rm.W_ORBIT
 J90 = np.array([[0.0, -1.0], [1.0, 0.0]])
@@ -50,7 +50,7 @@ def cases(seed, n=25, **kw):
 
 @pytest.fixture(scope="module")
 def derivation():
-    derive = pytest.importorskip("tsrsim.tsr.derive_reduced_model")
+    derive = pytest.importorskip("tsrsim.systems.tsr.derive_reduced_model")
     return derive, derive.derive()
 
 

@@ -146,7 +146,7 @@ def test_a_non_finite_state_counts_as_an_infinite_difference():
     (The log's JSON cannot hold a NaN; the replayed side can.)"""
     import numpy as np
 
-    from tsrsim.replay import _state_diff
+    from tsrsim.analysis.replay import _state_diff
 
     ref = np.array([[1.0, 2.0, np.nan, np.inf]])
     got = np.array([[np.nan, 2.0, np.nan, np.inf]])
@@ -192,8 +192,8 @@ def test_tsr_perturbed_state_fails_verify(tsr_log, tmp_path, capsys):
 def test_log_with_both_system_sections_replays(detumble_log, tmp_path, capsys):
     """Logs written before the other system's section was left out of scenario.yaml: a default
     section is dropped; one that is not is an error naming its key (exit 2)."""
-    from tsrsim.config import to_data
-    from tsrsim.scenario import TSRConfig
+    from tsrsim.scenario.typed import to_data
+    from tsrsim.systems.tsr.config import TSRConfig
 
     def with_tsr(doc):
         doc["tsr"] = to_data(TSRConfig())

@@ -2,7 +2,7 @@
 per run and the sentences follow the numbers (synthetic metrics, no simulation)."""
 from __future__ import annotations
 
-from tsrsim.results import Variant, _capture_sentences, _capture_table, capture_variants
+from tsrsim.analysis.results import Variant, _capture_sentences, _capture_table, capture_variants
 
 
 def _row(label, **m):

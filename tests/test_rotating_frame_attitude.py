@@ -16,7 +16,7 @@ import numpy as np
 import pytest
 from scipy.integrate import solve_ivp
 
-from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
+from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 
 W = 0.001033  # orbital rate, rad/s
 INERTIA = np.array([1.0, 2.0, 3.0])  # principal inertia, kg m^2 (asymmetric)
@@ -239,7 +239,7 @@ def test_rotating_frame_torque_is_zero_in_the_bundled_planar_models(scenario):
     along a principal axis (hinges about z): at random joint rates the term is exactly zero
     on every body, so their runs are unchanged (bit-identical)."""
     from tsrsim.scenario import load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.core.loop import Simulation
 
     sim = Simulation(load_scenario(scenario, ["orbit.enabled=true"]))
     m, d = sim.model, sim.data

@@ -11,7 +11,7 @@ import pytest
 
 import tsrsim
 from tsrsim.core import external_forces
-from tsrsim.orbital import ExternalForces, OrbitalForces, OrbitSettings
+from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 
 W = 0.001033
 

@@ -14,7 +14,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from tsrsim.systems import tsr_model as tm
+from tsrsim.systems.tsr import model as tm
 
 
 def _polar(model, data):

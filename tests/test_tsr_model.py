@@ -1,4 +1,4 @@
-"""TSR model layer (tsrsim.systems.tsr_model, models/tsr): structure, tether, reel, fingers, cage.
+"""TSR model layer (tsrsim.systems.tsr.model, models/tsr): structure, tether, reel, fingers, cage.
 
 Orbital forcing is off throughout (plain MuJoCo, zero gravity): these tests check the model,
 not the orbital environment.
@@ -14,7 +14,7 @@ import pytest
 from scipy import ndimage
 
 from tsrsim.paths import models_dir
-from tsrsim.systems import tsr_model as T
+from tsrsim.systems.tsr import model as T
 
 R_T = 0.05  # handle radius, m (docs/model/tsr.md)
 _NAMED = [
@@ -542,7 +542,7 @@ def test_contact_switch():
 # -------------------------------------------------------------------------- scene and API
 def test_scene_xml_is_generated_from_the_builder():
     path = models_dir() / "tsr" / "scene.xml"
-    assert path.read_text() == T.scene_xml(), "stale: python -m tsrsim.systems.tsr_model --write-scene"
+    assert path.read_text() == T.scene_xml(), "stale: python -m tsrsim.systems.tsr.model --write-scene"
     a = mujoco.MjModel.from_xml_path(str(path))
     b = T.build_tsr_model()
     for f in ("qpos0", "body_pos", "body_quat", "body_mass", "body_inertia", "body_ipos", "jnt_type",
@@ -603,7 +603,7 @@ def test_physics_substeps_rule(n):
     """The MuJoCo step is the scenario's divided by the least k with h/k * max eig(M^-1 D) <=
     RK4_DAMPING_STEP_LIMIT (RK4's real-axis limit 2.785 with a margin); Euler needs none."""
     from tsrsim.scenario import load_scenario
-    from tsrsim.systems.tsr import TSRSystem
+    from tsrsim.systems.tsr.system import TSRSystem
 
     s = TSRSystem(load_scenario("vbar_capture", [f"tsr.tether.n_segments={n}"]))
     h = s.scenario.physics.timestep_s
@@ -625,8 +625,9 @@ def test_longest_chain_the_schema_allows_runs_and_logs_its_step(tmp_path):
     5 ms RK4 step; with the automatic substeps it runs (0.5 s here: the instability grew from
     the first steps) and the log says which MuJoCo step acted."""
     from tsrsim.io.log import read_log
-    from tsrsim.scenario import TetherConfig, load_scenario
-    from tsrsim.sim import Simulation
+    from tsrsim.scenario import load_scenario
+    from tsrsim.systems.tsr.config import TetherConfig
+    from tsrsim.core.loop import Simulation
 
     n = next(f for f in dataclasses.fields(TetherConfig) if f.name == "n_segments").metadata["le"]
     sc = load_scenario("vbar_capture", [f"tsr.tether.n_segments={n}", "duration_s=0.5"])

@@ -13,9 +13,9 @@ import pytest
 from scipy.integrate import solve_ivp
 
 from tsrsim.scenario import load_scenario
-from tsrsim.sim import Simulation
-from tsrsim.systems import tsr_model as tm
-from tsrsim.tsr import reduced_model as rm
+from tsrsim.core.loop import Simulation
+from tsrsim.systems.tsr import model as tm
+from tsrsim.systems.tsr import reduced_model as rm
 
 W = 0.001033
 FAR = ["tsr.target.position_m=[50.0, 200.0, 0.0]", "tsr.fingers.gamma1_rate_deg_s=0.0",

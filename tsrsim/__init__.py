@@ -18,7 +18,7 @@ __version__ = "0.1.0"
 from tsrsim.errors import LogError, ScenarioError, SimulationError, TsrsimError  # noqa: E402
 
 _LAZY = {"Scenario": "tsrsim.scenario", "load_scenario": "tsrsim.scenario",
-         "Simulation": "tsrsim.sim", "RunResult": "tsrsim.sim", "run_scenario": "tsrsim.sim",
+         "Simulation": "tsrsim.core.loop", "RunResult": "tsrsim.core.loop", "run_scenario": "tsrsim.core.loop",
          "read_log": "tsrsim.io.log"}
 
 

@@ -52,8 +52,8 @@ def _progress_bar(duration):
 
 
 def cmd_run(args) -> int:
-    from tsrsim.sim import Simulation
-    from tsrsim.summary import format_table
+    from tsrsim.core.loop import Simulation
+    from tsrsim.analysis.summary import format_table
 
     sc = _load(args)
     out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
@@ -80,7 +80,7 @@ def cmd_run(args) -> int:
 
 
 def cmd_summary(args) -> int:
-    from tsrsim.summary import format_table, summarize
+    from tsrsim.analysis.summary import format_table, summarize
 
     metrics = summarize(args.log)
     print(json.dumps(metrics, indent=2) if args.json else format_table(metrics))
@@ -88,7 +88,7 @@ def cmd_summary(args) -> int:
 
 
 def cmd_replay(args) -> int:
-    from tsrsim.replay import replay
+    from tsrsim.analysis.replay import replay
 
     verify = args.verify or args.tolerance is not None
     rep = replay(args.log, tolerance=args.tolerance)
@@ -111,18 +111,24 @@ def cmd_replay(args) -> int:
 
 
 def cmd_validate(args) -> int:
-    from tsrsim.config import describe
-    from tsrsim.scenario import Scenario
-
     if args.keys:
-        for key, tp, default, doc in describe(Scenario):
+        from tsrsim import systems
+        from tsrsim.scenario import Scenario
+        from tsrsim.scenario.typed import describe
+
+        rows = describe(Scenario)
+        for name in systems.available():
+            plugin = systems.get(name)
+            rows.append((name, "mapping", None, f"{plugin.summary} (system {name} only)"))
+            rows.extend(describe(plugin.config, name))
+        for key, tp, default, doc in rows:
             print(f"{key:<42} {tp:<28} {default!s:<14} {doc}")
         return EXIT_OK
     if not args.scenario:
         raise TsrsimError("validate: give a SCENARIO (or --keys)")
     sc = _load(args)
     # Build the simulation too: controller params are validated by the controller.
-    from tsrsim.sim import Simulation
+    from tsrsim.core.loop import Simulation
 
     Simulation(sc)
     print(f"{args.scenario}: valid ({sc.system}, controller {sc.controller.name}, {sc.duration_s:g} s, "
@@ -142,6 +148,11 @@ def cmd_list(args) -> int:
         except TsrsimError as exc:
             desc = f"(invalid: {exc})"
         print(f"  {name:<24} {desc}")
+    from tsrsim import systems
+
+    print("systems:")
+    for name, summ in systems.available().items():
+        print(f"  {name:<24} {summ}")
     print("controllers:")
     for name, summ in controllers.available().items():
         print(f"  {name:<24} {summ}")
@@ -183,7 +194,7 @@ def _add_summary(sub) -> None:
 
 
 def _add_replay(sub) -> None:
-    from tsrsim.replay import DEFAULT_TOLERANCE
+    from tsrsim.analysis.replay import DEFAULT_TOLERANCE
 
     rp = sub.add_parser(
         "replay", help=COMMANDS["replay"],
@@ -241,8 +252,8 @@ COMMANDS = {
     "results": "run a publication's reproduction matrix and write docs/results.md",
 }
 _BUILDERS = {"run": _add_run, "summary": _add_summary, "replay": _add_replay, "validate": _add_validate,
-             "list": _add_list, "plot": _plugin("tsrsim.plotting"), "compare": _plugin("tsrsim.compare"),
-             "results": _plugin("tsrsim.results")}
+             "list": _add_list, "plot": _plugin("tsrsim.analysis.plotting"), "compare": _plugin("tsrsim.analysis.compare"),
+             "results": _plugin("tsrsim.analysis.results")}
 
 
 def _command_of(argv) -> str | None:

@@ -7,7 +7,7 @@ numba. Every function here is compiled once and cached on disk (numba ``cache=Tr
 * the callback finds the dispatch table through an external symbol that the JIT linker
   resolves when the cached code is loaded (``llvmlite.binding.add_symbol``), so its machine
   code holds no address of this process;
-* it calls ``tsrsim.contact._analytic_kernel``, whose code the cached callback embeds; numba
+* it calls ``tsrsim.systems.tsr.contact._analytic_kernel``, whose code the cached callback embeds; numba
   re-validates a cache entry against this file only, so the entry is keyed on a hash of
   contact.py too (a closure variable of the callback is part of numba's cache key).
 """
@@ -24,7 +24,7 @@ from llvmlite import ir as _ir
 from numba import carray, cfunc, types
 from numba.extending import intrinsic
 
-from tsrsim.contact import _OUT_COLS, _analytic_kernel
+from tsrsim.systems.tsr.contact import _OUT_COLS, _analytic_kernel
 
 # ---------------------------------------------------------------------------------------
 # The dispatch table. Row 0 is the header: [0] the byte offset of ``xipos`` in ``mjData``,
@@ -232,9 +232,9 @@ def _build(fingerprint: int):
 
 def _fingerprint() -> int:
     """Hash of the other source files whose code the compiled callback embeds."""
-    import tsrsim.contact
+    import tsrsim.systems.tsr.contact
 
-    digest = hashlib.sha256(Path(tsrsim.contact.__file__).read_bytes()).digest()
+    digest = hashlib.sha256(Path(tsrsim.systems.tsr.contact.__file__).read_bytes()).digest()
     return int.from_bytes(digest[:7], "little") | 1
 
 

@@ -264,7 +264,7 @@ class ExternalForces:
                  native: bool = True, contact=None):
         self.model = model
         self.data = data
-        #: an analytic contact model (tsrsim.contact.AnalyticContact) evaluated at every stage
+        #: an analytic contact model (tsrsim.systems.tsr.contact.AnalyticContact) evaluated at every stage
         self.contact = contact
         self.loads = np.zeros((model.nbody, 6))
         #: the wrenches of the last evaluation (force, torque per body)

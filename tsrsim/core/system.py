@@ -1,4 +1,4 @@
-"""The interface a simulated system offers the loop (:meth:`tsrsim.sim.Simulation.run`).
+"""The interface a simulated system offers the loop (:meth:`tsrsim.core.loop.Simulation.run`).
 
 A system builds its MuJoCo model from a scenario, measures it for its controllers, applies
 their commands and steps the physics. The loop calls exactly these members, once per control
@@ -40,6 +40,8 @@ class System(Protocol):
     coord_names: tuple[str, ...]
     #: names of the actuators, in command order
     actuator_names: tuple[str, ...]
+    #: their units ("N", "N m"), in command order (messages; empty: not stated)
+    actuator_units: tuple[str, ...]
     #: names of the components of :meth:`state_vector`
     state_names: tuple[str, ...]
     #: bodies the orbital forces leave alone (beside the scenario's ``orbit.disabled_bodies``)
@@ -53,7 +55,7 @@ class System(Protocol):
 
     def external_context(self, external):
         """The context manager that installs the external forces for a run (``external``,
-        a :class:`tsrsim.orbital.ExternalForces`, possibly with the system's own loads added)."""
+        a :class:`tsrsim.core.external_forces.ExternalForces`, possibly with the system's own loads added)."""
 
     def needs_forward(self, controller) -> bool:
         """Whether :meth:`measure` needs a forward pass after the physics steps (e.g. for
@@ -89,6 +91,7 @@ class SystemBase:
     """Defaults of the optional members of :class:`System`."""
 
     model_xml: str | None = None
+    actuator_units: tuple[str, ...] = ()
     orbit_disabled_bodies: tuple[str, ...] = ()
     log_needs_forward: bool = True
     model: mujoco.MjModel

@@ -1,20 +1,106 @@
-"""Simulated systems: each builds its MuJoCo model from a scenario and measures it.
+"""The system registry: each simulated system is a plug-in, found here by its name.
 
-Each offers the interface :class:`tsrsim.core.system.System` (what the loop calls).
+A system is a folder (``tsrsim/systems/<name>/``, or a module of any installed package) whose
+``PLUGIN`` is a :class:`SystemPlugin`: the dataclass of its scenario block, where its
+:class:`tsrsim.core.system.System` is built, which modules register its control laws,
+figures and reproduction tables. Shared code reaches a system only through this registry.
+
+Systems come from three places, in this order: the bundled ones (:data:`BUILTIN`), the
+entry-point group ``tsrsim.systems`` of installed packages (``name = "pkg.mod:PLUGIN"``), and
+:func:`register` (a test or a notebook). Everything but the block's dataclass is named by
+``"module:attribute"`` strings and imported on first use, so listing the systems is cheap.
 """
 from __future__ import annotations
 
-from tsrsim.scenario import Scenario
+import importlib
+from dataclasses import dataclass
+from typing import Any
+
+__all__ = ["BUILTIN", "SystemPlugin", "UnknownSystemError", "available", "get", "load", "make_system", "register"]
+
+#: the bundled systems: name -> the module holding its PLUGIN
+BUILTIN = {"dual_arm": "tsrsim.systems.dual_arm", "tsr": "tsrsim.systems.tsr"}
+ENTRY_POINT_GROUP = "tsrsim.systems"
 
 
-def make_system(scenario: Scenario, model=None):
+@dataclass(frozen=True)
+class SystemPlugin:
+    """What the shared code knows of a system.
+
+    Attributes:
+      name: the scenario's ``system`` value and the name of its block.
+      summary: one line for ``tsrsim list``.
+      config: the frozen dataclass of the block (typed keys with ``spec``).
+      system: ``"module:callable"``; ``callable(scenario, model=None)`` builds the System.
+      controllers: modules whose import registers the system's control laws.
+      metrics: ``"module:callable"``; ``callable(log) -> dict`` the summary metrics of a log
+        (None: the common metrics only).
+      figures: modules whose import registers the system's figures (``tsrsim plot``).
+      results: ``"module:callable"`` adding the system's ``tsrsim results <name>`` command, or None.
+    """
+
+    name: str
+    summary: str
+    config: type
+    system: str
+    controllers: tuple[str, ...] = ()
+    metrics: str | None = None
+    figures: tuple[str, ...] = ()
+    results: str | None = None
+
+
+class UnknownSystemError(KeyError):
+    """A system name that is not registered."""
+
+
+_REGISTRY: dict[str, SystemPlugin] = {}
+_discovered = False
+
+
+def register(plugin: SystemPlugin) -> SystemPlugin:
+    """Add (or replace) ``plugin`` under its name; returns it."""
+    _REGISTRY[plugin.name] = plugin
+    return plugin
+
+
+def _discover() -> None:
+    global _discovered
+    if _discovered:
+        return
+    _discovered = True
+    for name, module in BUILTIN.items():
+        _REGISTRY.setdefault(name, importlib.import_module(module).PLUGIN)
+    from importlib.metadata import entry_points
+
+    for ep in entry_points(group=ENTRY_POINT_GROUP):
+        if ep.name not in _REGISTRY:
+            _REGISTRY[ep.name] = ep.load()
+
+
+def available() -> dict[str, str]:
+    """Registered system names with their one-line summaries."""
+    _discover()
+    return {n: p.summary for n, p in _REGISTRY.items()}
+
+
+def get(name: str) -> SystemPlugin:
+    """The plug-in of system ``name``."""
+    _discover()
+    try:
+        return _REGISTRY[name]
+    except KeyError:
+        raise UnknownSystemError(f"unknown system {name!r}; expected one of: {', '.join(_REGISTRY)}") from None
+
+
+def load(ref: str) -> Any:
+    """The object a ``"module:attribute"`` reference names."""
+    module, _, attr = ref.partition(":")
+    obj = importlib.import_module(module)
+    for part in attr.split(".") if attr else ():
+        obj = getattr(obj, part)
+    return obj
+
+
+def make_system(scenario, model=None):
     """The system of ``scenario`` (optionally on an already compiled ``model``)."""
-    if scenario.system == "dual_arm":
-        from tsrsim.systems.dual_arm import DualArmSystem
-
-        return DualArmSystem(scenario, model=model)
-    if scenario.system == "tsr":
-        from tsrsim.systems.tsr import TSRSystem  # noqa: WPS433 (issue 4)
-
-        return TSRSystem(scenario, model=model)
-    raise ValueError(f"unknown system {scenario.system!r}")
+    return load(get(scenario.system).system)(scenario, model=model)

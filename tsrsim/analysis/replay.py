@@ -1,0 +1,248 @@
+"""Re-simulate a run from what its log embeds and compare (``tsrsim replay --verify``).
+
+A replay checks two things (docs/decisions/0103-replay-verify.md):
+
+* the embedded scenario, compiled again by its system's builder, gives the embedded model
+  (every numeric array of the MjModel and its options, exactly: the binary model of the same
+  MuJoCo version is exact, and an XML-only log is compared XML-compiled against XML-compiled);
+* the re-simulated states (every q and qd of every logged step) equal the logged ones within
+  a tolerance, by default :data:`DEFAULT_TOLERANCE` = 0: on the same build a run is
+  deterministic and its log holds the states exactly (JSON doubles round-trip).
+"""
+from __future__ import annotations
+
+import os
+import tempfile
+
+import mujoco
+import numpy as np
+import yaml
+
+from tsrsim.scenario.typed import to_data
+from tsrsim.errors import LogError, ScenarioError
+from tsrsim.io.log import read_log
+from tsrsim import systems
+from tsrsim.scenario import DuplicateKeyError, Scenario, load_yaml, scenario_from_data
+
+#: default of ``--tolerance``: largest accepted |replayed - logged| over every state, in the
+#: state's units (rad, rad/s, m, m/s). Bit-exact on the same build; give a tolerance to compare
+#: across machines or MuJoCo versions.
+DEFAULT_TOLERANCE = 0.0
+
+# Array-name prefix of an MjModel field -> the object type its rows belong to.
+_ROW_OBJECTS = {
+    "body_": "BODY", "jnt_": "JOINT", "geom_": "GEOM", "site_": "SITE", "cam_": "CAMERA",
+    "light_": "LIGHT", "mesh_": "MESH", "mat_": "MATERIAL", "pair_": "PAIR", "eq_": "EQUALITY",
+    "tendon_": "TENDON", "actuator_": "ACTUATOR", "sensor_": "SENSOR", "tex_": "TEXTURE",
+    "key_": "KEY", "hfield_": "HFIELD", "numeric_": "NUMERIC", "tuple_": "TUPLE", "skin_": "SKIN",
+    "flex_": "FLEX", "exclude_": "EXCLUDE",
+}
+# Reported first: the arrays a scenario sets directly (the others are derived from them).
+_PRIMARY = ("opt.", "body_mass", "body_inertia", "body_pos", "body_ipos", "body_quat", "geom_size",
+            "geom_pos", "jnt_range", "actuator_ctrlrange", "actuator_gear", "dof_damping")
+
+
+def _order(name: str) -> tuple:
+    for i, prefix in enumerate(_PRIMARY):
+        if name.startswith(prefix):
+            return (i, name)
+    return (len(_PRIMARY), name)
+
+
+def _strip_other_system(data, path: str):
+    """Logs written before the other system's section was left out of ``scenario.yaml`` hold
+    both sections; the inactive one (all defaults there) is dropped. One that differs from the
+    defaults is kept, so the scenario check reports it."""
+    names = systems.available()
+    if not isinstance(data, dict) or data.get("system") not in names:
+        return data
+    others = [n for n in names if n != data["system"] and n in data]
+    defaults = {n: to_data(systems.get(n).config()) for n in others}
+    return {k: v for k, v in data.items() if not (k in defaults and v == defaults[k])}
+
+
+def load_embedded(path):
+    """(scenario, model, model_xml, log, model_source) rebuilt from a log's attachments;
+    ``model_source`` is ``"mjb"`` or ``"xml"``."""
+    log = read_log(path)
+    if "scenario.yaml" not in log.attachments:
+        raise LogError(f"{path}: no 'scenario.yaml' attachment; cannot rebuild the run")
+    try:
+        data = load_yaml(log.attachments["scenario.yaml"].decode())
+    except DuplicateKeyError as exc:
+        raise ScenarioError(f"{path} (embedded scenario)", exc.key, f"duplicate key at line {exc.line}") from None
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise LogError(f"{path}: embedded scenario is not valid YAML: {exc}") from None
+    scenario = scenario_from_data(_strip_other_system(data, str(path)), f"{path} (embedded scenario)")
+    xml = log.attachments.get("model.xml")
+    mjb = log.attachments.get("model.mjb")
+    same_version = log.metadata.get("tsrsim", {}).get("version.mujoco") == mujoco.__version__
+    if mjb is not None and same_version:
+        # The binary model is exact; it loads only in the MuJoCo version that wrote it.
+        fd, tmp = tempfile.mkstemp(suffix=".mjb")
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(mjb)
+            model = mujoco.MjModel.from_binary_path(tmp)
+        except Exception as exc:  # noqa: BLE001 (MuJoCo raises plain exceptions)
+            raise LogError(f"{path}: embedded model.mjb does not load: {exc}") from None
+        finally:
+            os.unlink(tmp)
+        source = "mjb"
+    elif xml is not None:
+        try:
+            model = mujoco.MjModel.from_xml_string(xml.decode())
+        except Exception as exc:  # noqa: BLE001
+            raise LogError(f"{path}: embedded model.xml does not compile: {exc}") from None
+        source = "xml"
+    else:
+        raise LogError(f"{path}: no embedded model (model.mjb / model.xml)")
+    return scenario, model, (xml.decode() if xml else None), log, source
+
+
+def _model_arrays(model: mujoco.MjModel) -> dict[str, np.ndarray]:
+    out = {}
+    for name in dir(model):
+        if name.startswith("_"):
+            continue
+        try:
+            value = getattr(model, name)
+        except Exception:  # noqa: BLE001 (a few attributes raise on some models)
+            continue
+        if isinstance(value, np.ndarray):
+            out[name] = value
+    for name in dir(model.opt):
+        if not name.startswith("_"):
+            value = getattr(model.opt, name)
+            if isinstance(value, (int, float, np.ndarray)) and not callable(value):
+                out[f"opt.{name}"] = np.asarray(value)
+    return out
+
+
+def _row_name(model, array: str, index: tuple) -> str:
+    if array.startswith("dof_") and index:
+        j = int(model.dof_jntid[index[0]])
+        return f" of joint '{mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_JOINT, j)}'"
+    for prefix, obj in _ROW_OBJECTS.items():
+        if array.startswith(prefix) and index:
+            name = mujoco.mj_id2name(model, getattr(mujoco.mjtObj, f"mjOBJ_{obj}"), int(index[0]))
+            return f" of {obj.lower()} '{name}'" if name else f" of {obj.lower()} {index[0]}"
+    return ""
+
+
+def _fmt(v) -> str:
+    return repr(float(v)) if isinstance(v, (float, np.floating)) else str(v)  # shortest exact form
+
+
+def model_differences(rebuilt: mujoco.MjModel, embedded: mujoco.MjModel) -> list[str]:
+    """One line per MjModel array (or option) that differs, the scenario's arrays first:
+    ``body_mass of body 'target' [0]: the embedded scenario gives 150, the embedded model has 200``."""
+    a, b = _model_arrays(rebuilt), _model_arrays(embedded)
+    lines = []
+    for name in sorted(set(a) | set(b), key=_order):
+        x, y = a.get(name), b.get(name)
+        if x is None or y is None or x.shape != y.shape:
+            shapes = tuple(None if v is None else v.shape for v in (x, y))
+            lines.append(f"{name}: the embedded scenario gives shape {shapes[0]}, the embedded model {shapes[1]}")
+            continue
+        same = np.array_equal(x, y, equal_nan=True) if x.dtype.kind in "fc" else np.array_equal(x, y)
+        if same:
+            continue
+        bad = np.argwhere(~((x == y) | (np.isnan(x) & np.isnan(y)) if x.dtype.kind in "fc" else x == y))
+        index = tuple(int(i) for i in bad[0]) if bad.size else ()
+        where = _row_name(embedded, name, index)
+        lines.append(f"{name}{where} {list(index)}: the embedded scenario gives {_fmt(x[index])}, "
+                     f"the embedded model has {_fmt(y[index])}")
+    return lines
+
+
+def check_model(scenario, model: mujoco.MjModel, source: str) -> list[str]:
+    """Differences between ``model`` and the model the scenario compiles to (empty: none)."""
+    from tsrsim.systems import make_system
+
+    rebuilt_system = make_system(scenario)
+    rebuilt = rebuilt_system.model
+    if source == "xml":  # compare like with like: the rebuilt model through its XML as well
+        rebuilt = mujoco.MjModel.from_xml_string(rebuilt_system.model_xml)
+    return model_differences(rebuilt, model)
+
+
+def _state_diff(ref: np.ndarray, got: np.ndarray) -> np.ndarray:
+    """|got - ref|, 0 where both are NaN, inf where only one is not finite or they differ in sign
+    of infinity."""
+    with np.errstate(invalid="ignore"):
+        d = np.abs(got - ref)
+    both_nan = np.isnan(got) & np.isnan(ref)
+    same_inf = np.isinf(got) & (got == ref)
+    d[both_nan | same_inf] = 0.0
+    d[np.isnan(d)] = np.inf
+    return d
+
+
+def replay(path, tolerance: float | None = None) -> dict:
+    """Re-run the logged scenario on the logged model; compare with the logged states and the
+    scenario's model with the logged one.
+
+    Returns a dict: ``max_abs_state_diff`` (over every logged q and qd) with its time
+    ``max_diff_t_s`` and state ``max_diff_state``, the step counts, the run status,
+    ``model_differences`` (lines; empty if the scenario gives the logged model), the
+    ``tolerance`` used, and ``problems``: why the log does not verify (empty: it does).
+    """
+    from tsrsim.core.loop import Simulation
+
+    tol = DEFAULT_TOLERANCE if tolerance is None else float(tolerance)
+    if not tol >= 0.0:
+        raise ScenarioError("--tolerance", "", f"expected a number >= 0, got {tolerance!r}")
+    scenario, model, xml, log, source = load_embedded(path)
+    model_diff = check_model(scenario, model, source)
+    sim = Simulation(scenario, model=model, model_xml=xml)
+    topic = sim.system.state_topic
+    first = log.first(topic) if topic in log.topics else None
+    if first is None:
+        raise LogError(f"{path}: no messages on '{topic}' to compare with")
+    first = first[1]
+    named = isinstance(first.get("q"), dict) and isinstance(first.get("qd"), dict)
+    keys = ([f"q.{k}" for k in first["q"]] + [f"qd.{k}" for k in first["qd"]]) if named else ["q", "qd"]
+    try:  # streamed, one array per field
+        t_logged, cols = log.columns(topic, keys)
+        ref = np.column_stack([np.asarray(c, dtype=float) for c in cols])
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LogError(f"{path}: '{topic}' messages without numeric q and qd ({exc})") from None
+    duration = float(t_logged[-1])
+    result = sim.run(None, duration=duration, record_states=True)
+    names = keys if named else list(sim._state_names())
+    states = np.asarray(result.states if result.states is not None else np.zeros((0, ref.shape[1])), dtype=float)
+    n = min(len(ref), len(states))
+    problems = []
+    if model_diff:
+        problems.append(f"the embedded scenario does not compile to the embedded model: {model_diff[0]}"
+                        + (f" (and {len(model_diff) - 1} more model arrays)" if len(model_diff) > 1 else ""))
+    if states.shape[1:] != ref.shape[1:]:
+        raise LogError(f"{path}: '{topic}' holds {ref.shape[1]} states per step; the replay has {states.shape[1]}")
+    worst, t_worst, name_worst = float("nan"), None, None
+    if n:
+        diff = _state_diff(ref[:n], states[:n])
+        i, j = np.unravel_index(int(np.argmax(diff)), diff.shape)
+        worst, t_worst, name_worst = float(diff[i, j]), float(t_logged[i]), names[j]
+        if not worst <= tol:
+            problems.append(f"replay differs by {worst:.6g} in {name_worst} at t = {t_worst:.6g} s "
+                            f"(> tolerance {tol:g})")
+    if len(states) != len(ref):
+        problems.append(f"the replay gave {len(states)} steps ({result.status} at t = {result.t_end:.6g} s); "
+                        f"the log has {len(ref)}")
+    return {
+        "log": str(path),
+        "scenario": scenario.name,
+        "steps_compared": int(n),
+        "steps_logged": int(len(ref)),
+        "max_abs_state_diff": worst,
+        "max_diff_t_s": t_worst,
+        "max_diff_state": name_worst,
+        "tolerance": tol,
+        "model_source": source,
+        "model_differences": model_diff,
+        "status": result.status,
+        "truncated_log": log.truncated,
+        "problems": problems,
+        "verified": not problems,
+    }

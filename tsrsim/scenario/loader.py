@@ -1,0 +1,243 @@
+"""Reading scenario files: YAML, ``extends`` chains, overrides, validation.
+
+A file may start from another with ``extends: other.yaml`` (path relative to the file); the
+mappings are merged key by key, the extending file winning. :func:`load_scenario` applies its
+inputs in :data:`OPTION_ORDER`; :func:`scenario_from_data` validates plain data against the
+common schema (:class:`tsrsim.scenario.schema.Scenario`) and the block of the scenario's system
+(its dataclass from the system registry, :mod:`tsrsim.systems`).
+"""
+from __future__ import annotations
+
+import copy
+import re
+from collections.abc import Mapping, Sequence
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from tsrsim.errors import ScenarioError
+from tsrsim.paths import resolve_scenario
+from tsrsim.scenario.schema import ControllerConfig, Scenario
+from tsrsim.scenario.typed import from_data
+
+
+class _ScenarioLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with YAML 1.2 exponent floats (``1e6``, ``2.5E-3``: numbers, not
+    the strings YAML 1.1 makes of them). Duplicate keys are found by :func:`_duplicate_key`."""
+
+
+# A copy of the resolver table (add_implicit_resolver would otherwise change SafeLoader's).
+_ScenarioLoader.yaml_implicit_resolvers = {k: list(v) for k, v in yaml.SafeLoader.yaml_implicit_resolvers.items()}
+_ScenarioLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+class DuplicateKeyError(yaml.YAMLError):
+    def __init__(self, key: str, line: int, first_line: int):
+        self.key, self.line, self.first_line = key, line, first_line
+        super().__init__(f"duplicate key '{key}' at line {line} (first at line {first_line})")
+
+
+def _duplicate_key(node, path: str = "") -> None:
+    """Raise DuplicateKeyError for the first mapping key given twice under ``node``."""
+    if isinstance(node, yaml.MappingNode):
+        seen: dict = {}
+        for knode, vnode in node.value:
+            if knode.tag == "tag:yaml.org,2002:merge":
+                continue
+            ident = (knode.tag, knode.value) if isinstance(knode, yaml.ScalarNode) else id(knode)
+            name = knode.value if isinstance(knode, yaml.ScalarNode) else "?"
+            key = f"{path}.{name}" if path else str(name)
+            if ident in seen:
+                raise DuplicateKeyError(key, knode.start_mark.line + 1, seen[ident])
+            seen[ident] = knode.start_mark.line + 1
+            _duplicate_key(vnode, key)
+    elif isinstance(node, yaml.SequenceNode):
+        for i, item in enumerate(node.value):
+            _duplicate_key(item, f"{path}[{i}]")
+
+
+def load_yaml(text: str):
+    """YAML text -> data, as scenario files are read: YAML 1.2 exponent floats, and a
+    :class:`DuplicateKeyError` (a ``yaml.YAMLError``) for a key given twice in one mapping."""
+    loader = _ScenarioLoader(text)
+    try:
+        node = loader.get_single_node()
+        if node is None:
+            return None
+        _duplicate_key(node)
+        return loader.construct_document(node)
+    finally:
+        loader.dispose()
+
+
+def _deep_merge(base: dict, over: dict) -> dict:
+    out = copy.deepcopy(base)
+    for k, v in over.items():
+        if isinstance(v, dict) and isinstance(out.get(k), dict):
+            out[k] = _deep_merge(out[k], v)
+        else:
+            out[k] = copy.deepcopy(v)
+    return out
+
+
+def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict:
+    src = str(path)
+    if not path.exists():
+        raise ScenarioError(src, "", "file not found (give a path or a bundled scenario name, see 'tsrsim list')")
+    try:
+        data = load_yaml(path.read_text())
+    except DuplicateKeyError as exc:
+        raise ScenarioError(src, exc.key, f"duplicate key at line {exc.line} (first given at line "
+                                          f"{exc.first_line}); give each key once") from None
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        raise ScenarioError(src, "", f"malformed YAML{at}: {problem}") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ScenarioError(src, "", f"cannot read file: {exc}") from None
+    if data is None:
+        data = {}
+    if not isinstance(data, dict):
+        raise ScenarioError(src, "(top level)", f"expected a mapping of keys, got {type(data).__name__}")
+    parent = data.pop("extends", None)
+    if parent is not None:
+        if not isinstance(parent, str):
+            raise ScenarioError(src, "extends", f"expected a file name, got {parent!r}")
+        ppath = (path.parent / parent).resolve()
+        if ppath in chain or ppath == path.resolve():
+            raise ScenarioError(src, "extends", f"circular 'extends' through {parent}")
+        data = _deep_merge(_read_yaml(ppath, chain + (path.resolve(),)), data)
+    return data
+
+
+def parse_override(text: str) -> tuple[list[str], Any]:
+    """'a.b.c=value' -> (['a','b','c'], YAML-parsed value)."""
+    if "=" not in text:
+        raise ScenarioError("--set", text, "expected key.path=value")
+    key, raw = text.split("=", 1)
+    parts = key.strip().split(".")
+    if not all(parts):
+        raise ScenarioError("--set", key, "expected a dotted key path like orbit.enabled")
+    try:
+        value = load_yaml(raw) if raw.strip() else None
+    except DuplicateKeyError as exc:
+        raise ScenarioError("--set", key, f"value {raw!r} gives key '{exc.key}' twice") from None
+    except yaml.YAMLError:
+        raise ScenarioError("--set", key, f"value {raw!r} is not valid YAML") from None
+    return parts, value
+
+
+def apply_overrides(data: dict, overrides) -> dict:
+    """``data`` with ``overrides`` applied in order: ``"key.path=value"`` strings (the value
+    parsed as YAML), or a mapping of dotted key paths to Python values."""
+    out = copy.deepcopy(data)
+    if isinstance(overrides, Mapping):
+        items = []
+        for key, value in overrides.items():
+            parts = str(key).strip().split(".")
+            if not all(parts):
+                raise ScenarioError("overrides", str(key), "expected a dotted key path like orbit.enabled")
+            items.append((parts, copy.deepcopy(value)))
+    else:
+        items = [parse_override(text) for text in overrides]
+    for parts, value in items:
+        node = out
+        for p in parts[:-1]:
+            nxt = node.get(p)
+            if nxt is None:
+                nxt = node[p] = {}
+            if not isinstance(nxt, dict):
+                raise ScenarioError("--set", ".".join(parts), f"'{p}' is not a mapping")
+            node = nxt
+        node[parts[-1]] = value
+    return out
+
+
+def _first_key(prefix: str, value) -> str:
+    """The dotted path of the first leaf key under ``value`` (``prefix`` if none)."""
+    while isinstance(value, dict) and value:
+        k, value = next(iter(value.items()))
+        prefix = f"{prefix}.{k}"
+    return prefix
+
+
+def scenario_from_data(data: dict, source: str = "") -> Scenario:
+    """Validate ``data``: the common keys, and the block named after its ``system`` with that
+    system's dataclass. A block of another registered system (``tsr.*`` in a dual-arm
+    scenario) is an error naming its first key: it would change nothing."""
+    from tsrsim import systems
+
+    if not isinstance(data, dict):
+        return from_data(Scenario, data, source)  # (its message: expected a mapping)
+    names = systems.available()
+    system = data.get("system")
+    if system is None or not isinstance(system, str):
+        return from_data(Scenario, {k: v for k, v in data.items() if k not in names}, source, also=tuple(names))
+    if system not in names:
+        raise ScenarioError(source, "system", f"unknown system {system!r}; expected one of: {', '.join(names)}")
+    for other in names:
+        if other != system and other in data:
+            raise ScenarioError(source, _first_key(other, data[other]),
+                                f"applies to system '{other}' only; this scenario's system is "
+                                f"'{system}', where the key would change nothing")
+    rest = {k: v for k, v in data.items() if k != system}
+    block_data = data.get(system)
+    if system in data and block_data is None:
+        raise ScenarioError(source, system, "expected a mapping of keys, got nothing (null); "
+                                            "leave the key out to keep its defaults")
+    block = from_data(systems.get(system).config, block_data or {}, source, system)
+    return from_data(Scenario, rest, source, given={"config": block}, also=(system,))
+
+
+#: The order in which :func:`load_scenario` (and the command line) applies its inputs.
+OPTION_ORDER = (
+    "1. the scenario file (merged over its 'extends' chain);\n"
+    "2. --controller NAME: sets controller.name; if NAME is not the file's controller, the file's "
+    "controller.params (another law's parameters) are dropped;\n"
+    "3. --duration S: sets duration_s;\n"
+    "4. every --set KEY=VALUE, in the order given (a later one wins over an earlier one and over "
+    "steps 1-3; --set never drops anything else)."
+)
+
+
+def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | Sequence[str] | None = None, *,
+                  controller: str | None = None, duration: float | None = None) -> Scenario:
+    """Load, merge (``extends``), override and validate a scenario, in :data:`OPTION_ORDER`:
+    the file, then ``controller`` (a different law drops the file's controller params), then
+    ``duration`` (s), then ``overrides`` in order: a mapping of dotted keys to values
+    (``{"duration_s": 5, "dual_arm.target.mass_kg": 150}``) or ``"key.path=value"`` strings
+    (the command line's ``--set``, values parsed as YAML)."""
+    path = resolve_scenario(name_or_path)
+    data = _read_yaml(Path(path))
+    src = str(path)
+    given = []
+    if controller is not None:
+        given.append(f"--controller {controller}")
+        ctrl = data.get("controller")
+        if not isinstance(ctrl, dict):
+            ctrl = {}  # (a malformed 'controller' is reported by the validation below)
+        if ctrl.get("name", ControllerConfig.name) != controller:
+            ctrl = {}  # another law: the file's params are not its params
+        data = {**data, "controller": {**ctrl, "name": controller}}
+    if duration is not None:
+        given.append(f"--duration {duration:g}")
+        data = {**data, "duration_s": duration}
+    if overrides:
+        data = apply_overrides(data, overrides)
+        shown = (f"{k}={v!r}" for k, v in overrides.items()) if isinstance(overrides, Mapping) else overrides
+        given.append(f"--set {', '.join(shown)}")
+    if given:
+        src = f"{path} (with {'; '.join(given)})"
+    return scenario_from_data(data, src)
+
+
+def with_changes(sc: Scenario, **changes) -> Scenario:
+    """A copy of ``sc`` with top-level fields replaced (validated again)."""
+    return scenario_from_data(replace(sc, **changes).to_data(), sc.name)

@@ -1,0 +1,116 @@
+"""The scenario schema: the keys every scenario has, and the block of its system.
+
+A scenario is the frozen dataclass :class:`Scenario`; every key is documented in its field's
+``doc`` (``tsrsim validate --keys`` prints them all). The block named after the scenario's
+``system`` (``dual_arm:``, ``tsr:``, or a plug-in's) is that system's own dataclass, found
+through the system registry (:mod:`tsrsim.systems`) and held as :attr:`Scenario.config`; it is
+also reachable by the system's name (``scenario.tsr.contact``).
+
+Units are SI and radians unless the key says otherwise (``_deg``, ``_deg_s``).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any, Literal
+
+import yaml
+
+from tsrsim.scenario.typed import spec, to_data
+
+W_ORBIT = 0.001033  # rad/s, docs/model/frames-and-orbit.md
+
+
+@dataclass(frozen=True)
+class PhysicsConfig:
+    timestep_s: float = spec(0.005, doc="MuJoCo physics step, s", gt=0.0, le=1.0)
+    integrator: Literal["RK4", "Euler", "implicitfast", "implicit"] = spec(
+        "RK4", doc="MuJoCo integrator (RK4 keeps the orbital callback 4th order)"
+    )
+
+
+@dataclass(frozen=True)
+class ControlConfig:
+    period_s: float = spec(0.005, doc="control period, s; an integer multiple of physics.timestep_s", gt=0.0)
+
+
+@dataclass(frozen=True)
+class ControllerConfig:
+    name: str = spec("none", doc="registered controller name (tsrsim list)")
+    params: dict[str, Any] = spec(default_factory=dict, doc="the controller's own parameters")
+
+
+@dataclass(frozen=True)
+class OrbitConfig:
+    enabled: bool = spec(False, doc="apply orbital (rotating-frame) forces to the bodies")
+    model: Literal["hill", "exact"] = spec(
+        "hill", doc="hill: linearised Clohessy-Wiltshire; exact: two-body gravity about a circular reference orbit"
+    )
+    rate_rad_s: float = spec(W_ORBIT, doc="orbital rate w of the reference orbit, rad/s", gt=0.0)
+    gravity_gradient_torque: bool = spec(True, doc="apply the gravity-gradient torque 3 w^2 c x (I c)")
+    disabled_bodies: tuple[str, ...] = spec(default_factory=tuple, doc="bodies whose orbital forcing is off")
+
+
+@dataclass(frozen=True)
+class LogConfig:
+    enabled: bool = spec(True, doc="write an MCAP log")
+    path: str | None = spec(None, doc="log file; default runs/<scenario>_<controller>.mcap")
+    frame_rate_hz: float = spec(25.0, doc="rate of foxglove.FrameTransforms messages, Hz", gt=0.0)
+    chunk_size_bytes: int = spec(262144, doc="MCAP chunk size, bytes", ge=1024)
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str = spec(doc="scenario name")
+    system: str = spec(doc="which system to simulate (a registered system: tsrsim list)")
+    description: str = spec("", doc="one-line description")
+    seed: int = spec(0, doc="seed of the single random generator of the run", ge=0)
+    duration_s: float = spec(60.0, doc="simulated duration, s", gt=0.0)
+    physics: PhysicsConfig = spec(default_factory=PhysicsConfig, doc="physics step")
+    control: ControlConfig = spec(default_factory=ControlConfig, doc="control period")
+    controller: ControllerConfig = spec(default_factory=ControllerConfig, doc="control law")
+    orbit: OrbitConfig = spec(default_factory=OrbitConfig, doc="orbital environment (docs/model/frames-and-orbit.md)")
+    log: LogConfig = spec(default_factory=LogConfig, doc="MCAP logging")
+    #: the system's block (the key named after ``system``), its registered dataclass
+    config: Any = spec(None, doc="the system's block", block=True)
+
+    def __post_init__(self):
+        ratio = self.control.period_s / self.physics.timestep_s
+        if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
+            raise ValueError(
+                f"key 'control.period_s': expected an integer multiple of physics.timestep_s "
+                f"({self.physics.timestep_s:g} s), got {self.control.period_s:g} s"
+            )
+
+    @property
+    def substeps(self) -> int:
+        """Physics steps per control period."""
+        return int(round(self.control.period_s / self.physics.timestep_s))
+
+    @property
+    def n_control_steps(self) -> int:
+        return int(math.floor(self.duration_s / self.control.period_s + 1e-9))
+
+    def __getattr__(self, name: str):
+        """``scenario.<system>``: the system's block (only the scenario's own system has one)."""
+        d = self.__dict__
+        if "system" in d and name == d["system"]:
+            return d["config"]
+        raise AttributeError(f"scenario {d.get('name', '?')!r} (system {d.get('system', '?')!r}) has no {name!r}")
+
+    def to_data(self) -> dict:
+        """Plain data: the common keys, the system's block under the system's name before ``log``."""
+        data = to_data(self)
+        block = data.pop("config")
+        out = {}
+        for k, v in data.items():
+            if k == "log" and block is not None:
+                out[self.system] = block
+            out[k] = v
+        return out
+
+    def to_yaml(self) -> str:
+        dumper = getattr(yaml, "CSafeDumper", yaml.SafeDumper)  # libyaml when present: the same text, 4x faster
+        return yaml.dump(self.to_data(), Dumper=dumper, sort_keys=False)
+
+

@@ -1,0 +1,19 @@
+"""The tethered space robot capturing a spinning target by its handle (docs/model/tsr.md).
+
+The plug-in: the scenario block ``tsr:`` (:mod:`.config`), the MuJoCo model (:mod:`.model`),
+the system (:mod:`.system`), the contact models (:mod:`.contact`), the derived reduced model
+in xi = (l, alpha, psi) (:mod:`.reduced_model`), its capture laws (``controllers/tsr``),
+metrics, figures and the chapter's tables.
+"""
+from tsrsim.systems import SystemPlugin
+from tsrsim.systems.tsr.config import TSRConfig
+
+PLUGIN = SystemPlugin(
+    name="tsr",
+    summary="tethered space robot capturing a spinning target by its handle (the chapter)",
+    config=TSRConfig,
+    system="tsrsim.systems.tsr.system:TSRSystem",
+    controllers=("controllers.tsr.tc", "controllers.tsr.artc"),
+    metrics="tsrsim.analysis.summary:tsr_metrics",
+    figures=("tsrsim.systems.tsr.figures",),
+)
