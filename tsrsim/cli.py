@@ -25,7 +25,8 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _default_log_path(sc) -> Path:
-    return Path("runs") / f"{sc.name}_{sc.controller.name}.mcap"
+    # a user's "file.py:Class" / "pkg.mod:Class": the class name only
+    return Path("runs") / f"{sc.name}_{sc.controller.name.rpartition(':')[2]}.mcap"
 
 
 def _load(args):
@@ -70,7 +71,7 @@ def cmd_run(args) -> int:
         print(f"log: {result.log_path}")
         if not args.quiet:
             print(format_table(result.summary))
-    if result.status == "diverged":
+    if result.status in ("diverged", "failed"):
         print(f"tsrsim: {result.error}", file=sys.stderr)
         return EXIT_SIM
     if result.status == "interrupted":
@@ -154,8 +155,9 @@ def cmd_list(args) -> int:
     for name, summ in systems.available().items():
         print(f"  {name:<24} {summ}")
     print("controllers:")
-    for name, summ in controllers.available().items():
-        print(f"  {name:<24} {summ}")
+    for c in controllers.describe():
+        systems = "any system" if controllers.ANY_SYSTEM in c["systems"] else ", ".join(c["systems"])
+        print(f"  {c['name']:<24} {c['summary']} [{systems}; {c['origin']}]")
     print("models:")
     for p in sorted(models_dir().glob("*/scene.xml")):
         print(f"  {p.parent.name:<24} {p}")
@@ -178,8 +180,9 @@ def _add_run(sub) -> None:
     r.add_argument("scenario", help="scenario file or bundled name (tsrsim list)")
     r.add_argument("--out", help="MCAP log path (default runs/<scenario>_<controller>.mcap)")
     r.add_argument("--duration", type=float, help="simulated time, s")
-    r.add_argument("--controller", help="controller name (another law than the file's: the file's controller "
-                                        "params are dropped; --set ones are kept)")
+    r.add_argument("--controller", help="controller name (tsrsim list), or your own: FILE.py:Class or "
+                                        "package.module:Class (another law than the file's: the file's "
+                                        "controller params are dropped; --set ones are kept)")
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key (repeatable; applied last, in the order given)")
     r.add_argument("--quiet", action="store_true", help="no summary table")

@@ -52,3 +52,16 @@ class SimulationError(TsrsimError):
         # 9 significant digits: the control step's time as the command line prints it
         # (t_end, 3 decimals), without 6-digit rounding past 1000 s.
         super().__init__(f"simulation failed at t = {t:.9g} s: {quantity} {detail}")
+
+
+class ControllerError(SimulationError):
+    """A controller failed at the control step starting at ``t``: it raised, returned a
+    command that is not a float array of the actuators' shape, or took longer than the run's
+    wall-time limit. The run's status is ``"failed"``; the log is finalised, ending at ``t``."""
+
+    exit_code = 1
+
+    def __init__(self, t: float, controller: str, problem: str):
+        self.controller, self.problem = controller, problem
+        super().__init__(t, f"controller {controller!r}", problem)
+        Exception.__init__(self, f"controller {controller!r} failed at t = {t:.9g} s: {problem}")

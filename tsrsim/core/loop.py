@@ -40,7 +40,7 @@ import numba
 
 import controllers
 from tsrsim import __version__
-from tsrsim.errors import ScenarioError, SimulationError
+from tsrsim.errors import ControllerError, ScenarioError, SimulationError
 from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
 from tsrsim.io.schemas import CONTROLLER_STATE_SCHEMA
@@ -53,6 +53,10 @@ _WARNING_NAMES = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if
 #: or not finite stops the run: MuJoCo's own bound (``mjMAXVAL``), beyond which it zeroes the
 #: controls (mjWARN_BADCTRL) or resets the data (mjWARN_BADQPOS / BADQVEL / BADQACC).
 ABSURD = float(mujoco.mjMAXVAL)
+
+#: Wall time (s) one ``controller.step`` may take before the run stops with a ControllerError
+#: (checked when it returns; generous: a compiled law's first call compiles it).
+CONTROLLER_TIMEOUT_S = 60.0
 
 
 @numba.njit(cache=True)
@@ -148,7 +152,7 @@ class RunResult:
 
     scenario: Scenario
     controller: str
-    status: str  # "completed", "diverged" or "interrupted"
+    status: str  # "completed", "diverged", "failed" (the controller: ControllerError) or "interrupted"
     t_end: float
     n_control_steps: int
     wall_time_s: float
@@ -304,10 +308,22 @@ class Simulation:
         name = names[i] if i < len(names) else f"x{i}"
         return SimulationError(t, f"state {name}", f"= {x[i]:.3g} {_why(float(x[i]))}")
 
+    def _controller_error(self, t: float, problem: str) -> ControllerError:
+        return ControllerError(t, self.scenario.controller.name, problem)
+
     def _command_error(self, t: float, command) -> SimulationError | None:
-        """The controller's command at ``t`` not finite or beyond ABSURD (before the torque
-        limits): its first such component, or the state's if that is bad too (the cause)."""
-        u = np.asarray(command, dtype=float).ravel()
+        """The controller's command at ``t`` not a float array of the actuators' shape (a
+        ControllerError), or not finite or beyond ABSURD (before the torque limits): its first
+        such component, or the state's if that is bad too (the cause)."""
+        n = len(self.system.actuator_names)
+        try:
+            u = np.asarray(command, dtype=float)
+        except (TypeError, ValueError):
+            return self._controller_error(t, f"returned {type(command).__name__} {command!r:.60}, expected a "
+                                             f"float array of shape ({n},) ({', '.join(self.system.actuator_names)})")
+        if u.shape != (n,):
+            return self._controller_error(t, f"returned a command of shape {u.shape}, expected ({n},) "
+                                             f"({', '.join(self.system.actuator_names)})")
         bad = np.flatnonzero(~(np.abs(u) <= ABSURD))
         if not bad.size:
             return None
@@ -320,7 +336,8 @@ class Simulation:
         units = self.system.actuator_units
         unit = units[i] if i < len(units) else None
         value = f"{u[i]:.3g}" + (f" {unit}" if unit else "")
-        return SimulationError(t, f"command u.{name}", f"= {value} {_why(float(u[i]))}")
+        return SimulationError(t, f"command u.{name}",
+                               f"= {value} {_why(float(u[i]))} (controller {self.scenario.controller.name!r})")
 
     def _warning_error(self, t: float, where: str) -> SimulationError | None:
         """A MuJoCo warning counted in ``data.warning`` (``where``: when it was raised, for
@@ -355,7 +372,8 @@ class Simulation:
         return self.system.state_names
 
     def run(self, log_path: str | Path | None = None, duration: float | None = None, *,
-            progress=None, record_states: bool = False) -> RunResult:
+            progress=None, record_states: bool = False,
+            controller_timeout_s: float | None = CONTROLLER_TIMEOUT_S) -> RunResult:
         """Run from the initial state; log to ``log_path`` (MCAP) if given.
 
         Args:
@@ -363,9 +381,10 @@ class Simulation:
           duration: simulated time, s (default: the scenario's).
           progress: ``progress(t, duration)`` called about 100 times, or None.
           record_states: keep ``system.state_vector()`` of every control step in the result.
+          controller_timeout_s: wall time one ``controller.step`` may take (None: no limit).
 
-        Raises nothing for divergence or interruption: the result's ``status`` says, and the
-        log is finalised up to that point. (The CLI turns them into exit codes.)
+        Raises nothing for divergence, a controller's fault or interruption: the result's
+        ``status`` says, and the log is finalised up to that point. (The CLI turns them into exit codes.)
         """
         from tsrsim.io import log as mcaplog
 
@@ -431,12 +450,21 @@ class Simulation:
                 within, ndarray, warned, mj_forward = _within, np.ndarray, self._warnings, mujoco.mj_forward
                 log_step = log.step if log is not None else None
                 frames_flag = _FLAG_FRAMES
+                ushape, clock = u.shape, time.perf_counter
+                budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
                 for k in range(n_steps):
                     t_ns = k * dt_ns
                     t = t_ns / 1e9
                     before(t)
-                    cmd = control(t, meas)
-                    if type(cmd) is not ndarray or not within(cmd, ABSURD):
+                    w0 = clock()
+                    try:
+                        cmd = control(t, meas)
+                    except Exception as exc:  # (a user's law: reported with its name, the log kept)
+                        stop(k, u, self._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
+                    if clock() - w0 > budget:
+                        stop(k, u, self._controller_error(
+                            t, f"step took {clock() - w0:.3g} s of wall time (limit {budget:g} s)"))
+                    if type(cmd) is not ndarray or cmd.shape != ushape or not within(cmd, ABSURD):
                         err = self._command_error(t, cmd)
                         if err is not None:
                             stop(k, u, err)
@@ -467,7 +495,7 @@ class Simulation:
                 if err is not None:
                     raise err
         except SimulationError as exc:
-            status, error = "diverged", exc
+            status, error = ("failed" if isinstance(exc, ControllerError) else "diverged"), exc
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
         finally:
