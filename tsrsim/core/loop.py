@@ -317,7 +317,10 @@ class Simulation:
         such component, or the state's if that is bad too (the cause)."""
         n = len(self.system.actuator_names)
         try:
-            u = np.asarray(command, dtype=float)
+            u = np.asarray(command)
+            if u.dtype.kind not in "biuf":  # (None, strings, objects: not numbers)
+                raise TypeError
+            u = u.astype(float)
         except (TypeError, ValueError):
             return self._controller_error(t, f"returned {type(command).__name__} {command!r:.60}, expected a "
                                              f"float array of shape ({n},) ({', '.join(self.system.actuator_names)})")
