@@ -36,18 +36,29 @@ from tsrsim.errors import SimulationError
 AGENT = "agent"
 
 
-def observation_of(measurement) -> dict[str, np.ndarray]:
-    """The measurement (a dataclass, :mod:`controllers.base`) as a named dict of float64 arrays:
-    every numeric field but ``t`` (scalars as shape (1,)); names and absent fields (None) left out."""
-    out = {}
+_OBS_FIELDS: dict[type, tuple[tuple[str, bool], ...]] = {}
+
+
+def _obs_fields(measurement) -> tuple[tuple[str, bool], ...]:
+    """(name, is_scalar) of the numeric fields of a measurement of this type (cached per type)."""
+    fields = []
     for f in dataclasses.fields(measurement):
-        if f.name == "t":
-            continue
         v = getattr(measurement, f.name)
-        if v is None or (isinstance(v, tuple) and v and isinstance(v[0], str)) or (isinstance(v, tuple) and not v):
+        if f.name == "t" or v is None or isinstance(v, (tuple, str)) and (not v or isinstance(v[0], str)):
             continue
-        out[f.name] = np.atleast_1d(np.asarray(v, dtype=np.float64)).copy()
-    return out
+        fields.append((f.name, np.ndim(v) == 0))
+    return tuple(fields)
+
+
+def observation_of(measurement) -> dict[str, np.ndarray]:
+    """The measurement (a dataclass, :mod:`controllers.base`) as a named dict of float64 arrays
+    (copies): every numeric field but ``t``, scalars as shape (1,); names and absent fields
+    (None) left out. The fields are those of the first measurement of its type."""
+    fields = _OBS_FIELDS.get(type(measurement))
+    if fields is None:
+        fields = _OBS_FIELDS[type(measurement)] = _obs_fields(measurement)
+    get = measurement.__dict__
+    return {k: np.array((get[k],) if scalar else get[k], dtype=np.float64) for k, scalar in fields}
 
 
 class _Agent:
@@ -110,6 +121,7 @@ class Runner:
         self.meas = sys_.measure(0.0)  # (the Simulation reset the system: the specs need one)
         self.last_log_path: Path | None = None
         simulation._warning_messages = []
+        self._warned = sys_.data.warning.number  # (a view of MjData's counters)
 
     # ------------------------------------------------------------- episodes
     def reset(self) -> None:
@@ -174,7 +186,7 @@ class Runner:
         system.step(self.substeps)
         if self.forward:
             mujoco.mj_forward(system.model, d)
-        if d.warning.number.any():
+        if self._warned.any():  # MuJoCo's warning counters (zeroed at reset)
             self.error = self.sim._warning_error(self.t, f"in the control step from t = {self.t:.9g} s")
             if self.error is not None:
                 self._stop()
