@@ -266,3 +266,19 @@ def test_render_rgb_frames():
         env.step(np.full(7, 50.0))
     assert not np.array_equal(frame, env.render())  # the robot moved
     env.close()
+
+
+# ------------------------------------------------------------------ the example
+def test_cem_example_beats_zero_action_on_a_small_budget(capsys):
+    import importlib.util
+    from pathlib import Path
+
+    path = Path(__file__).resolve().parents[1] / "examples" / "cem_detumble.py"
+    spec = importlib.util.spec_from_file_location("cem_detumble", path)
+    mod = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(mod)
+    assert mod.main(["--iterations", "2", "--population", "4", "--duration", "1.0"]) == 0
+    out = capsys.readouterr().out
+    zero = float(out.split("zero action: return ")[1].split()[0])
+    best = float(out.split("linear rate feedback: return ")[1].split(",")[0])
+    assert best > zero and abs(zero) < 1e-6  # zero action: the momentum stays (the attitude cost ~ 0)
