@@ -280,5 +280,5 @@ def test_cem_example_beats_zero_action_on_a_small_budget(capsys):
     assert mod.main(["--iterations", "2", "--population", "4", "--duration", "1.0"]) == 0
     out = capsys.readouterr().out
     zero = float(out.split("zero action: return ")[1].split()[0])
-    best = float(out.split("linear rate feedback: return ")[1].split(",")[0])
+    best = float(out.split("linear rate feedback: return ")[1].split(";")[0])
     assert best > zero and abs(zero) < 1e-6  # zero action: the momentum stays (the attitude cost ~ 0)
