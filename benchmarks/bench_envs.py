@@ -34,11 +34,9 @@ def main(argv=None) -> int:
     duration = args.steps * sc.control.period_s
     sim = Simulation(load_scenario(args.scenario, controller="none", duration=duration))
     dm = envs.make_dm_env(args.scenario, duration=duration)
-    gym = envs.gym.TsrsimEnv(args.scenario, duration=duration) if hasattr(envs, "gym") else None
-    if gym is None:
-        from tsrsim.envs.gym import TsrsimEnv
+    from tsrsim.envs.gym import TsrsimEnv
 
-        gym = TsrsimEnv(args.scenario, duration=duration)
+    gym = TsrsimEnv(args.scenario, duration=duration)
     zero = np.zeros(len(sim.system.actuator_names))
 
     def loop():

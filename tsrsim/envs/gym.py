@@ -59,6 +59,8 @@ class TsrsimEnv(gymnasium.Env):
 
     def step(self, action):
         ts = self._env.step(np.asarray(action, dtype=np.float64))
+        if ts.first():  # stepped past the end: dm_control started a new episode
+            return self._obs(ts), 0.0, False, False, self._info()
         last = ts.last()
         terminated = bool(last and ts.discount == 0.0)
         truncated = bool(last and not terminated)
