@@ -29,6 +29,10 @@
       <inertial pos="0 0 0" mass="40" diaginertia="44 44 44"/>
       <geom name="base_box" type="box" size="0.3 0.3 0.1" rgba="0.8 0.7 0.3 1"/>
       <site name="base_centroid" pos="0 0 0" size="0.01"/>
+      <!-- Video camera (tsrsim render): straight down the orbit normal, following the compound
+           system's centre of mass (trackcom keeps its offset from this subtree's CoM at qpos0,
+           (1.21, 0.24) m with the nominal target), framing a 1.9 m radius about it. -->
+      <camera name="detumble" mode="trackcom" pos="1.21 0.24 4.6" xyaxes="1 0 0 0 1 0" fovy="45"/>
 
       <!-- Arm a (mission arm): joint 1 at base-frame (0, +0.3) m. -->
       <body name="a_link1" pos="0 0.3 0">

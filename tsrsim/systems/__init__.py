@@ -37,6 +37,8 @@ class SystemPlugin:
         (None: the common metrics only).
       figures: modules whose import registers the system's figures (``tsrsim plot``).
       results: ``"module:callable"`` adding the system's ``tsrsim results <name>`` command, or None.
+      render: ``"module:callable"``; ``callable(system) -> tsrsim.render.RenderSpec``, the
+        cameras, markers and overlays of its videos (None: a free camera and the time only).
     """
 
     name: str
@@ -47,6 +49,7 @@ class SystemPlugin:
     metrics: str | None = None
     figures: tuple[str, ...] = ()
     results: str | None = None
+    render: str | None = None
 
 
 class UnknownSystemError(KeyError):

@@ -14,4 +14,5 @@ PLUGIN = SystemPlugin(
     controllers=("controllers.dual_arm.tde", "controllers.dual_arm.tde_asmc"),
     metrics="tsrsim.analysis.summary:dual_arm_metrics",
     figures=("tsrsim.analysis.plotting",),
+    render="tsrsim.systems.dual_arm.render:render_spec",
 )

@@ -16,4 +16,5 @@ PLUGIN = SystemPlugin(
     controllers=("controllers.tsr.tc", "controllers.tsr.artc"),
     metrics="tsrsim.analysis.summary:tsr_metrics",
     figures=("tsrsim.systems.tsr.figures",),
+    render="tsrsim.systems.tsr.render:render_spec",
 )

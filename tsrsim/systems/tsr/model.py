@@ -438,8 +438,41 @@ def build_tsr_spec(
         frame = end.add_frame(name="tether_end", pos=[tether.segment_length_m, 0, 0],
                               quat=_quat_z(-tether.initial_alpha_rad))
         _attach(spec, frame, gspec, "gripper", "gripper/")
+    _add_cameras(gbody, _quat_z(target.yaw_rad) if tether is None else [1.0, 0.0, 0.0, 0.0])
     _attach(spec, spec.worldbody.add_frame(name="target_mount"), tspec, "target", "target/")
     return spec
+
+
+#: Video cameras (``tsrsim render``): name -> (offset from the gripper centroid in the orbital
+#: frame, m; point looked at, same frame). Both follow the gripper's position (mode ``track``)
+#: with a fixed orientation in the orbital frame, so a spinning gripper does not spin the view.
+CAMERAS = {
+    # close-up: from above the orbit plane, the gripper and the handle (~2 m ahead along +y)
+    "capture_closeup": ((0.0, 1.0, 6.0), (0.0, 1.0, 0.0)),
+    # wide: from beyond the target and above, looking back along the tether toward the platform (-y)
+    "capture_wide": ((3.5, 5.5, 2.5), (0.0, -2.5, 0.0)),
+}
+
+
+def _add_cameras(gbody, body_quat0) -> None:
+    """The :data:`CAMERAS` on the gripper body; ``body_quat0``: the gripper's orientation in the
+    orbital frame at qpos0 (the build pose), which ``track`` keeps."""
+    for name, (offset, look) in CAMERAS.items():
+        forward = np.subtract(look, offset) / np.linalg.norm(np.subtract(look, offset))
+        z_cam = -forward  # a camera looks along its -z
+        x_cam = np.cross([0.0, 0.0, 1.0], z_cam)
+        if np.linalg.norm(x_cam) < 1e-9:  # straight down: image up = +y
+            x_cam = np.array([1.0, 0.0, 0.0])
+        x_cam /= np.linalg.norm(x_cam)
+        y_cam = np.cross(z_cam, x_cam)
+        world = np.zeros(4)
+        mujoco.mju_mat2Quat(world, np.column_stack([x_cam, y_cam, z_cam]).ravel())
+        inv, local, pos = np.zeros(4), np.zeros(4), np.zeros(3)
+        mujoco.mju_negQuat(inv, np.asarray(body_quat0, dtype=float))
+        mujoco.mju_mulQuat(local, inv, world)
+        mujoco.mju_rotVecQuat(pos, np.asarray(offset, dtype=float), inv)
+        gbody.add_camera(name=name, mode=mujoco.mjtCamLight.mjCAMLIGHT_TRACK, pos=pos.tolist(),
+                         quat=local.tolist(), fovy=45.0)
 
 
 def _rot(a: float) -> np.ndarray:
