@@ -58,14 +58,25 @@ def cmd_run(args) -> int:
     sc = _load(args)
     out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
     sim = Simulation(sc)
+    video = None
+    if args.video:
+        from tsrsim.render import LiveVideo
+
+        video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
     progress, close = _progress_bar(sc.duration_s)
     try:
         result = sim.run(out if sc.log.enabled else None, progress=progress)
     finally:
         close()
+        if video is not None:
+            video.close()
     print(f"scenario {sc.name} | controller {sc.controller.name} | {result.status} at t = {result.t_end:.3f} s "
           f"| {result.n_control_steps} control steps in {result.wall_time_s:.2f} s wall "
           f"({result.realtime_factor:.0f}x real time)")
+    if video is not None:
+        left_out = f" (without {', '.join(video.skipped_overlays)}: tsrsim render of the log draws them)" \
+            if video.skipped_overlays else ""
+        print(f"video: {video.out}, {video.frames} frames{left_out}")
     if result.log_path is not None:
         print(f"log: {result.log_path}")
         if not args.quiet:
@@ -183,6 +194,10 @@ def _add_run(sub) -> None:
     r.add_argument("--set", action="append", metavar="KEY=VALUE",
                    help="override a scenario key (repeatable; applied last, in the order given)")
     r.add_argument("--quiet", action="store_true", help="no summary table")
+    r.add_argument("--video", metavar="F.mp4", help="render a video as the run goes (.mp4, .gif or a directory "
+                                                    "of PNG frames; off by default)")
+    r.add_argument("--fps", type=float, default=30.0, help="with --video: frames per simulated second (default 30)")
+    r.add_argument("--size", default="640x480", help="with --video: WIDTHxHEIGHT (default 640x480)")
     r.set_defaults(fn=cmd_run)
 
 
@@ -250,10 +265,11 @@ COMMANDS = {
     "plot": "PNG figures of one log, or of several logs overlaid",
     "compare": "run variants of a scenario and compare their metrics",
     "results": "run a publication's reproduction matrix and write docs/results.md",
+    "render": "a video (MP4, GIF or PNG frames) of a logged run",
 }
 _BUILDERS = {"run": _add_run, "summary": _add_summary, "replay": _add_replay, "validate": _add_validate,
              "list": _add_list, "plot": _plugin("tsrsim.analysis.plotting"), "compare": _plugin("tsrsim.analysis.compare"),
-             "results": _plugin("tsrsim.analysis.results")}
+             "results": _plugin("tsrsim.analysis.results"), "render": _plugin("tsrsim.render")}
 
 
 def _command_of(argv) -> str | None:

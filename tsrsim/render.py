@@ -18,6 +18,7 @@ before it). This module names no system.
 """
 from __future__ import annotations
 
+import copy
 import math
 import os
 import sys
@@ -93,12 +94,16 @@ class RenderSpec:
       markers: ``markers(frame)`` drawn in every frame (e.g. frame axes), or None.
       lookat_body: the body whose subtree centre of mass ``--camera free`` follows (None: the
         model's centre).
+      prepare: ``prepare(model)`` changes the renderer's own copy of the model for the eye
+        (e.g. a thicker tether: one geom drawn fatter costs nothing, an added marker geom a
+        draw call per frame), or None.
     """
 
     cameras: tuple[str, ...] = ()
     overlays: dict[str, Overlay] = field(default_factory=dict)
     markers: Callable[["Frame"], Sequence[Any]] | None = None
     lookat_body: str | None = None
+    prepare: Callable[[mujoco.MjModel], None] | None = None
 
 
 def frame_axes(origin, length: float, width: float) -> list[Arrow]:
@@ -124,7 +129,7 @@ def render_spec(system) -> RenderSpec:
     ref = getattr(systems.get(system.name), "render", None)
     spec = systems.load(ref)(system) if ref else RenderSpec()
     return RenderSpec(cameras=spec.cameras, overlays={**COMMON_OVERLAYS, **spec.overlays},
-                      markers=spec.markers, lookat_body=spec.lookat_body)
+                      markers=spec.markers, lookat_body=spec.lookat_body, prepare=spec.prepare)
 
 
 class Frame:
@@ -307,6 +312,8 @@ class FrameRenderer:
         m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
         if quality == "fast":
             m.vis.quality.offsamples = 0
+        if spec.prepare is not None:
+            spec.prepare(m)
         self.width, self.height = width, height
         self.camera = self._camera(camera, azimuth, elevation, distance, lookat)
         names = list(spec.overlays) if overlays is None else list(overlays)
@@ -398,14 +405,16 @@ class FrameRenderer:
     def _text(self, image: np.ndarray, lines: list[str]) -> np.ndarray:
         from PIL import Image, ImageDraw
 
-        img = Image.fromarray(image)
-        draw = ImageDraw.Draw(img)
         text = "\n".join(lines)
         pad = max(4, self.height // 120)
-        box = draw.multiline_textbbox((pad, pad), text, font=self._font)
-        draw.rectangle((box[0] - pad, box[1] - pad, box[2] + pad, box[3] + pad), fill=(0, 0, 0))
-        draw.multiline_text((pad, pad), text, font=self._font, fill=(255, 255, 255))
-        return np.asarray(img)
+        box = ImageDraw.Draw(Image.new("L", (1, 1))).multiline_textbbox((pad, pad), text, font=self._font)
+        w, h = min(self.width, box[2] + 2 * pad), min(self.height, box[3] + 2 * pad)
+        # Only the text's corner goes through PIL (a whole-frame round trip costs more).
+        patch = Image.new("RGB", (w, h), (0, 0, 0))
+        ImageDraw.Draw(patch).multiline_text((pad, pad), text, font=self._font, fill=(255, 255, 255))
+        out = image if image.flags.writeable else image.copy()
+        out[:h, :w] = np.asarray(patch)
+        return out
 
     def close(self) -> None:
         self._renderer.close()
@@ -462,7 +471,7 @@ def open_writer(out, fps: float, size: tuple[int, int]):
                 raise RenderInputError(f"--out {out}: writing MP4 needs imageio-ffmpeg: {VIDEO_EXTRA_HINT}") from None
             writer = imageio.get_writer(out, format="FFMPEG", mode="I", fps=fps, codec="libx264",
                                         pixelformat="yuv420p", quality=7, macro_block_size=1,
-                                        ffmpeg_log_level="error")
+                                        ffmpeg_log_level="error", output_params=["-preset", "veryfast"])
         else:
             writer = imageio.get_writer(out, format="GIF", mode="I", duration=1000.0 / fps, loop=0)
         return _ImageioWriter(writer)
@@ -579,7 +588,8 @@ class LiveVideo:
         if isinstance(size, str):
             size = _parse_size(size)
         self.sim = sim
-        self.system = make_system(sim.scenario, model=sim.model)
+        # the renderer's own model: its visual options and geom sizes change, the run's do not
+        self.system = make_system(sim.scenario, model=copy.deepcopy(sim.model))
         spec = render_spec(self.system)
         self.renderer = FrameRenderer(self.system, spec, width=size[0], height=size[1], camera=camera,
                                       overlays=overlays, quality=quality, has_log=False)
@@ -606,3 +616,56 @@ class LiveVideo:
         self.sim.controller.step = self._original
         self.writer.close()
         self.renderer.close()
+
+
+# --------------------------------------------------------------------------- command line
+def _floats(text: str, n: int, name: str) -> list[float]:
+    try:
+        values = [float(v) for v in text.split(",")]
+    except ValueError:
+        values = []
+    if len(values) != n or not all(math.isfinite(v) for v in values):
+        raise RenderInputError(f"{name}: expected {n} comma-separated numbers, got {text!r}")
+    return values
+
+
+def cmd_render(args) -> int:
+    overlays = None if args.overlay is None else [o.strip() for o in args.overlay.split(",") if o.strip()]
+    rep = render_log(args.log, args.out, camera=args.camera, fps=args.fps, speed=args.speed, size=args.size,
+                     t_from=args.t_from, t_to=args.t_to, overlays=overlays, azimuth=args.azimuth,
+                     elevation=args.elevation, distance=args.distance,
+                     lookat=None if args.lookat is None else _floats(args.lookat, 3, "--lookat"),
+                     quality=args.quality)
+    note = " (truncated log: up to its last complete chunk)" if rep["truncated_log"] else ""
+    missing = f"; not in the log: {', '.join(rep['missing_channels'])}" if rep["missing_channels"] else ""
+    print(f"{rep['out']}: {rep['frames']} frames, t = {rep['t_from']:g} .. {rep['t_to']:g} s, camera "
+          f"{rep['camera']}, overlays {', '.join(rep['overlays']) or 'none'}{missing}; "
+          f"{rep['frames_per_s']:.1f} frames/s{note}")
+    return 0
+
+
+def add_cli(sub) -> None:
+    """The ``tsrsim render`` command."""
+    from tsrsim.cli import COMMANDS
+
+    p = sub.add_parser("render", help=COMMANDS["render"],
+                       description="Render a logged run from its embedded model and logged states "
+                                   "(interpolated between control steps) into an H.264 MP4, a GIF, or "
+                                   "PNG frames in a directory. Cameras and overlays are the system's.")
+    p.add_argument("log", help="MCAP log of a tsrsim run")
+    p.add_argument("--out", required=True, help="F.mp4, F.gif, or a directory for PNG frames")
+    p.add_argument("--camera", help="a camera of the model (default: the system's first) or 'free'")
+    p.add_argument("--fps", type=float, default=30.0, help="frames per second of video (default 30)")
+    p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")
+    p.add_argument("--size", default="640x480", help="WIDTHxHEIGHT in pixels (default 640x480)")
+    p.add_argument("--from", dest="t_from", type=float, help="start time, s (default: the log's first state)")
+    p.add_argument("--to", dest="t_to", type=float, help="end time, s (default: the log's last state)")
+    p.add_argument("--overlay", help="comma-separated overlays (default: all of the system's; '' for none), "
+                                     "e.g. time,forces,tension,phase")
+    p.add_argument("--azimuth", type=float, default=90.0, help="--camera free: azimuth, deg (default 90)")
+    p.add_argument("--elevation", type=float, default=-45.0, help="--camera free: elevation, deg (default -45)")
+    p.add_argument("--distance", type=float, help="--camera free: distance, m (default 1.5 x the model's extent)")
+    p.add_argument("--lookat", help="--camera free: X,Y,Z point looked at, m (default: the system's body)")
+    p.add_argument("--quality", choices=("fast", "high"), default="fast",
+                   help="fast: no shadows, reflections or multisampling (default); high: MuJoCo's defaults")
+    p.set_defaults(fn=cmd_render)

@@ -2,9 +2,9 @@
 
 Cameras (``tsrsim.systems.tsr.model.CAMERAS``): ``capture_closeup`` (default) above the gripper
 and the handle; ``capture_wide`` from beyond the target, back along the tether toward the
-platform. Markers: the orbital frame's axes and the target's spin axis at the target, the tether
-as a line (its 3 mm capsules are below a pixel in any view that shows it), and an arrow from the
-gripper toward the platform. Overlays: ``forces`` (the logged per-place wrenches of
+platform. Markers: the orbital frame's axes and the target's spin axis at the target, and an arrow
+from the gripper toward the platform; the tether is drawn 2 cm thick (its 3 mm capsules are below
+a pixel in any view that shows it). Overlays: ``forces`` (the logged per-place wrenches of
 ``/tsr/contact`` as arrows on their lines of action), ``tension`` (the logged reel command),
 ``phase`` (approach / closing / caged / captured, from the state: the system's own cage test).
 """
@@ -16,12 +16,14 @@ import math
 import mujoco
 import numpy as np
 
-from tsrsim.render import Arrow, Line, Overlay, RenderSpec, Text, frame_axes
+from tsrsim.render import Arrow, Overlay, RenderSpec, Text, frame_axes
 from tsrsim.systems.tsr import model as tm
 from tsrsim.systems.tsr.system import CAPTURE_WINDOW_S, PLACE_NAMES
 
 #: contact force arrow length per newton, m/N
 FORCE_SCALE_M_N = 0.05
+#: the tether's radius as drawn (the renderer's copy of the model only), m
+TETHER_DRAWN_RADIUS_M = 0.02
 
 
 def render_spec(system) -> RenderSpec:
@@ -38,14 +40,19 @@ def render_spec(system) -> RenderSpec:
         items = frame_axes(d.xipos[target] + np.array([-1.2, 0.0, 0.0]), 0.8, 0.03)
         spin = d.xmat[target].reshape(3, 3)[:, 2]
         items.append(Arrow(d.xipos[target] - 0.9 * spin, 1.8 * spin, (1.0, 0.6, 0.1, 1.0), 0.03, "spin axis"))
-        if tether_bodies:
-            items.append(Line(np.vstack([d.xpos[tether_bodies], d.site_xpos[attach]]), (0.95, 0.9, 0.3, 1.0), 0.03))
         to_platform = d.xpos[platform] - d.xipos[gripper]
         n = np.linalg.norm(to_platform)
         if n > 1.0:
             start = d.site_xpos[attach]
             items.append(Arrow(start, 1.5 * to_platform / n, (0.6, 0.6, 0.6, 1.0), 0.03, "to platform"))
         return items
+
+    def prepare(model):
+        # the tether's 3 mm capsules are below a pixel in any view that shows it: 2 cm, yellow
+        for g in range(model.ngeom):
+            if int(model.geom_bodyid[g]) in tether_bodies:
+                model.geom_size[g, 0] = max(model.geom_size[g, 0], TETHER_DRAWN_RADIUS_M)
+                model.geom_rgba[g] = (0.95, 0.85, 0.25, 1.0)
 
     def forces(frame):
         d = frame.data
@@ -114,6 +121,7 @@ def render_spec(system) -> RenderSpec:
         },
         markers=markers,
         lookat_body="gripper",
+        prepare=prepare,
     )
 
 
