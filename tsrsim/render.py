@@ -36,6 +36,8 @@ __all__ = ["Arrow", "Frame", "Line", "Overlay", "RenderInputError", "RenderSpec"
            "LiveVideo", "frame_times", "kinematics", "open_writer", "render_log", "render_spec", "frame_axes"]
 
 DEFAULT_SIZE = (640, 480)
+#: built-in shape resolution of ``quality="fast"`` (slices round an axis, stacks along it)
+FAST_SLICES, FAST_STACKS = 16, 8
 VIDEO_EXTRA_HINT = "pip install 'tsrsim[video]' (imageio and imageio-ffmpeg)"
 
 
@@ -295,8 +297,9 @@ def _font(size: int):
 class FrameRenderer:
     """Renders frames of ``system`` (its ``model`` and ``data``) from a named camera or a free one.
 
-    ``quality="fast"`` (the default) renders without shadows, reflections and multisampling:
-    with Mesa's software rasteriser they cost 4-9x the frame time (docs/decisions/0501-fast-render-defaults.md).
+    ``quality="fast"`` (the default) renders without shadows, reflections and multisampling,
+    and with coarser built-in shapes: with Mesa's software rasteriser these cost several times
+    the frame time (docs/decisions/0501-fast-render-defaults.md).
     """
 
     def __init__(self, system, spec: RenderSpec, *, width: int = DEFAULT_SIZE[0], height: int = DEFAULT_SIZE[1],
@@ -312,6 +315,9 @@ class FrameRenderer:
         m.vis.global_.offheight = max(int(m.vis.global_.offheight), height)
         if quality == "fast":
             m.vis.quality.offsamples = 0
+            # coarser built-in shapes (MuJoCo: 28 slices, 16 stacks): an arrow costs a quarter
+            m.vis.quality.numslices = min(int(m.vis.quality.numslices), FAST_SLICES)
+            m.vis.quality.numstacks = min(int(m.vis.quality.numstacks), FAST_STACKS)
         if spec.prepare is not None:
             spec.prepare(m)
         self.width, self.height = width, height
