@@ -272,6 +272,7 @@ def test_bad_input_is_one_line_and_exit_2(logs, tmp_path, capsys):
         ([str(logs["moving"]), "--out", str(tmp_path / "a.mp4"), "--from", "5"], "outside the log"),
         ([str(logs["moving"]), "--out", str(tmp_path / "a.mp4"), "--to", "-1"], "outside the log"),
         ([str(logs["moving"]), "--out", str(tmp_path / "a.avi")], "expected a .mp4 or .gif"),
+        ([str(logs["moving"]), "--out", str(tmp_path / "a.png"), "--to", "0.5"], "one still"),
         ([str(logs["moving"]), "--out", str(tmp_path / "a.mp4"), "--camera", "nope"], "no camera 'nope'"),
         ([str(logs["moving"]), "--out", str(tmp_path / "a.mp4"), "--overlay", "tension"], "unknown tension"),
         ([str(logs["moving"]), "--out", str(tmp_path / "a.mp4"), "--size", "big"], "WIDTHxHEIGHT"),

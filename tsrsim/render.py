@@ -441,6 +441,21 @@ class _PngDir:
         pass
 
 
+class _PngFile:
+    """One still (``--out F.png``)."""
+
+    def __init__(self, path: Path):
+        self.path = path
+
+    def append(self, image: np.ndarray) -> None:
+        from PIL import Image
+
+        Image.fromarray(image).save(self.path)
+
+    def close(self) -> None:
+        pass
+
+
 class _ImageioWriter:
     def __init__(self, writer):
         self._w = writer
@@ -453,8 +468,8 @@ class _ImageioWriter:
 
 
 def open_writer(out, fps: float, size: tuple[int, int]):
-    """A frame sink for ``out``: ``.mp4`` (H.264), ``.gif``, or a directory of PNG files (a path
-    without one of these suffixes). Checks the output can be written before any frame."""
+    """A frame sink for ``out``: ``.mp4`` (H.264), ``.gif``, ``.png`` (one still), or a directory
+    of PNG files (a path without a suffix). Checks the output can be written before any frame."""
     out = Path(out)
     suffix = out.suffix.lower()
     if suffix in (".mp4", ".gif"):
@@ -481,8 +496,16 @@ def open_writer(out, fps: float, size: tuple[int, int]):
         else:
             writer = imageio.get_writer(out, format="GIF", mode="I", duration=1000.0 / fps, loop=0)
         return _ImageioWriter(writer)
+    if suffix == ".png":
+        try:
+            out.parent.mkdir(parents=True, exist_ok=True)
+            with open(out, "wb"):
+                pass
+        except OSError as exc:
+            raise RenderInputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+        return _PngFile(out)
     if suffix:
-        raise RenderInputError(f"--out {out}: expected a .mp4 or .gif file, or a directory for PNG frames")
+        raise RenderInputError(f"--out {out}: expected a .mp4 or .gif file, a .png still, or a directory for PNG frames")
     try:
         out.mkdir(parents=True, exist_ok=True)
         probe = out / ".tsrsim_write_test"
@@ -518,7 +541,8 @@ def render_log(path, out, *, camera: str | None = None, fps: float = 30.0, speed
                size: tuple[int, int] | str = DEFAULT_SIZE, t_from: float | None = None, t_to: float | None = None,
                overlays: Sequence[str] | None = None, azimuth: float = 90.0, elevation: float = -45.0,
                distance: float | None = None, lookat=None, quality: str = "fast", progress: bool = True) -> dict:
-    """Render the run logged at ``path`` into ``out`` (see :func:`open_writer`).
+    """Render the run logged at ``path`` into ``out`` (see :func:`open_writer`; a ``.png`` is
+    the one still at ``t_from``).
 
     Returns ``frames``, ``out``, ``camera``, ``t_from``/``t_to`` (s), ``wall_s``,
     ``frames_per_s`` (rendering and encoding), ``overlays``, ``truncated_log``.
@@ -541,8 +565,9 @@ def render_log(path, out, *, camera: str | None = None, fps: float = 30.0, speed
     needs = [n for name in names if name in spec.overlays for n in spec.overlays[name].needs]
     states = LoggedStates(log, model, system.state_topic, needs)
     lo, hi = states.span
+    still = Path(out).suffix.lower() == ".png"
     t0 = lo if t_from is None else float(t_from)
-    t1 = hi if t_to is None else float(t_to)
+    t1 = (t0 if still else hi) if t_to is None else float(t_to)
     if not (lo - 1e-9 <= t0 <= hi + 1e-9):
         raise RenderInputError(f"--from {t0:g}: outside the log ({path} holds t = {lo:g} .. {hi:g} s)")
     if not (lo - 1e-9 <= t1 <= hi + 1e-9):
@@ -553,6 +578,9 @@ def render_log(path, out, *, camera: str | None = None, fps: float = 30.0, speed
                              elevation=elevation, distance=distance, lookat=lookat, overlays=names,
                              quality=quality, has_log=True)
     times = frame_times(t0, t1, fps, speed)
+    if still and len(times) != 1:
+        raise RenderInputError(f"--out {out}: a .png is one still; give --from T alone (or --to equal to it), "
+                               f"or a directory for {len(times)} frames")
     writer = open_writer(out, fps, size)
     bar = _progress(len(times), "render") if progress else None
     start = time.perf_counter()
@@ -659,7 +687,8 @@ def add_cli(sub) -> None:
                                    "(interpolated between control steps) into an H.264 MP4, a GIF, or "
                                    "PNG frames in a directory. Cameras and overlays are the system's.")
     p.add_argument("log", help="MCAP log of a tsrsim run")
-    p.add_argument("--out", required=True, help="F.mp4, F.gif, or a directory for PNG frames")
+    p.add_argument("--out", required=True, help="F.mp4, F.gif, F.png (one still, at --from), or a directory "
+                                                "for PNG frames")
     p.add_argument("--camera", help="a camera of the model (default: the system's first) or 'free'")
     p.add_argument("--fps", type=float, default=30.0, help="frames per second of video (default 30)")
     p.add_argument("--speed", type=float, default=1.0, help="simulated seconds per second of video (default 1)")

@@ -156,7 +156,7 @@
                                                   <site name="thrust_site"/>
                                                   <site name="capture_center" pos="0 0.45 0"/>
                                                   <camera name="capture_closeup" pos="0 1 6" mode="track"/>
-                                                  <camera name="capture_wide" quat="0.16349281265463125 0.12325353041265417 0.5892266937266353 0.7815948892176001" pos="3.5 5.5 2.5" mode="track"/>
+                                                  <camera name="capture_wide" quat="0.3550444641064368 0.25501500454173537 0.5246841514996177 0.730491147880026" pos="7 4 3" mode="track"/>
                                                   <body name="a0a1" pos="-0.12 0.42 0.08" quat="0.4999999999970535 0 0 0.8660254037861398">
                                                     <inertial pos="0.125 0 0" mass="0.01" diaginertia="2.0000000000000003e-06 5.308333333333334e-05 5.308333333333334e-05"/>
                                                     <joint name="a0" ref="2.0943951024" damping="10.07161026516254"/>

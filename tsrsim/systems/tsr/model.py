@@ -450,7 +450,7 @@ CAMERAS = {
     # close-up: from above the orbit plane, the gripper and the handle (~2 m ahead along +y)
     "capture_closeup": ((0.0, 1.0, 6.0), (0.0, 1.0, 0.0)),
     # wide: from beyond the target and above, looking back along the tether toward the platform (-y)
-    "capture_wide": ((3.5, 5.5, 2.5), (0.0, -2.5, 0.0)),
+    "capture_wide": ((7.0, 4.0, 3.0), (0.0, -1.5, 0.0)),
 }
 
 
