@@ -236,6 +236,10 @@ def test_run_video(tmp_path, capsys):
                  "--video", str(out)]) == 0
     assert "video:" in capsys.readouterr().out
     assert len([f for f in iio.get_reader(out)]) == 15  # frames at 0, 1/30, ... <= 0.495 s (the last control step)
+    from tsrsim.analysis.replay import replay
+
+    rep = replay(tmp_path / "r.mcap")  # the run with a video is the run without one, bit for bit
+    assert rep["verified"] and rep["max_abs_state_diff"] == 0.0, rep["problems"]
 
 
 # --------------------------------------------------------------------- bad input

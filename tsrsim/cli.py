@@ -59,7 +59,7 @@ def cmd_run(args) -> int:
     out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
     sim = Simulation(sc)
     video = None
-    if args.video:
+    if getattr(args, "video", None):
         from tsrsim.render import LiveVideo
 
         video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
