@@ -97,7 +97,7 @@ class RenderSpec:
       lookat_body: the body whose subtree centre of mass ``--camera free`` follows (None: the
         model's centre).
       prepare: ``prepare(model)`` changes the renderer's own copy of the model for the eye
-        (e.g. a thicker tether: one geom drawn fatter costs nothing, an added marker geom a
+        (e.g. a thin cable drawn thicker: one geom drawn fatter costs nothing, an added marker geom a
         draw call per frame), or None.
     """
 
