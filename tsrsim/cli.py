@@ -250,10 +250,11 @@ COMMANDS = {
     "plot": "PNG figures of one log, or of several logs overlaid",
     "compare": "run variants of a scenario and compare their metrics",
     "results": "run a publication's reproduction matrix and write docs/results.md",
+    "campaign": "Monte Carlo dispersions and sweeps of a scenario, on a process pool or on Ray",
 }
 _BUILDERS = {"run": _add_run, "summary": _add_summary, "replay": _add_replay, "validate": _add_validate,
              "list": _add_list, "plot": _plugin("tsrsim.analysis.plotting"), "compare": _plugin("tsrsim.analysis.compare"),
-             "results": _plugin("tsrsim.analysis.results")}
+             "results": _plugin("tsrsim.analysis.results"), "campaign": _plugin("tsrsim.campaign.cli")}
 
 
 def _command_of(argv) -> str | None:
