@@ -230,7 +230,7 @@ def _dispersion(source: str, key: str, data) -> Any:
 
 def _base_path(source: Path, scenario: str) -> str:
     near = source.parent / scenario
-    return str(near) if near.exists() else scenario
+    return str(near.resolve()) if near.exists() else scenario
 
 
 def load_campaign(name_or_path: str | Path, *, samples: int | None = None) -> Campaign:
