@@ -59,7 +59,7 @@ class ResultStore:
         while (self.parts / f"part-{n:06d}.parquet").exists():
             n += 1
         tmp = self.parts / f".part-{n:06d}.tmp"
-        pq.write_table(pa.Table.from_pylist(self._rows), tmp)
+        pq.write_table(_table(pa, list(dict.fromkeys(k for r in self._rows for k in r)), self._rows), tmp)
         os.replace(tmp, self.parts / f"part-{n:06d}.parquet")
         self._rows, self._last = [], time.monotonic()
 
@@ -80,11 +80,7 @@ class ResultStore:
                 if k.startswith("metric.") and (v is not None or k not in metric_cols):
                     metric_cols.setdefault(k, None)
         cols = FIXED + [f"set.{k}" for k in set_columns] + list(metric_cols) + ["wall_time_s"]
-        schema = _schema(pa, cols, ordered)
-        text = {f.name for f in schema if f.type == pa.string()}
-        table = pa.Table.from_pylist(
-            [{c: (str(r.get(c)) if c in text and r.get(c) is not None else r.get(c)) for c in cols} for r in ordered],
-            schema=schema)
+        table = _table(pa, cols, ordered)
         tmp = self.out / ".results.parquet.tmp"
         pq.write_table(table, tmp)
         os.replace(tmp, self.path)
@@ -93,6 +89,16 @@ class ResultStore:
         if self.parts.exists() and not any(self.parts.iterdir()):
             self.parts.rmdir()
         return len(ordered)
+
+
+def _table(pa, cols: list[str], rows: list[dict]):
+    """The rows as a table with the columns ``cols`` (a row without a column: null there).
+    (pyarrow's own inference would take the columns of the first row only.)"""
+    schema = _schema(pa, cols, rows)
+    text = {f.name for f in schema if f.type == pa.string()}
+    return pa.Table.from_pylist(
+        [{c: (str(r.get(c)) if c in text and r.get(c) is not None else r.get(c)) for c in cols} for r in rows],
+        schema=schema)
 
 
 def _schema(pa, cols: list[str], rows: list[dict]):

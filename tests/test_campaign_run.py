@@ -1,0 +1,125 @@
+"""Campaign runs: the same table for 1 and 2 workers and on Ray, a failing and a diverging sample
+recorded as rows, resume after an interruption, the report and its rerun commands."""
+from __future__ import annotations
+
+import shlex
+from pathlib import Path
+
+import pytest
+
+from tsrsim.campaign import CampaignInterrupted, load_campaign, run_campaign, samples
+from tsrsim.campaign.report import rerun_command, write_report
+from tsrsim.campaign.store import read_results
+from tsrsim.cli import main
+
+# Short detumble runs (0.2 s). The mass is dispersed over a range that holds negative values
+# (an invalid scenario: an 'error' row); gain_set 'seed' diverges at 0.15 s (a 'diverged' row).
+CAMPAIGN = """\
+name: run_test
+scenario: detumble
+overrides: {duration_s: 0.2}
+samples: 3
+seed: 11
+dispersions:
+  controller.params.gain_set: {dist: grid, values: [tuned, seed]}
+  dual_arm.target.mass_kg: {dist: uniform, low: -100.0, high: 400.0}
+metrics: [momentum_reduction]
+success:
+  - {metric: momentum_reduction, op: ">=", value: 0.0005}
+"""
+
+
+@pytest.fixture(scope="module")
+def camp_file(tmp_path_factory) -> Path:
+    p = tmp_path_factory.mktemp("campaign") / "run_test.yaml"
+    p.write_text(CAMPAIGN)
+    return p
+
+
+def _table(out):
+    t = read_results(out)
+    return t.drop_columns(["wall_time_s"]).to_pylist()
+
+
+@pytest.fixture(scope="module")
+def reference(camp_file, tmp_path_factory):
+    """The campaign on one local worker."""
+    out = tmp_path_factory.mktemp("ref")
+    res = run_campaign(load_campaign(camp_file), out, workers=1)
+    assert res.n_run == res.n_rows == 6
+    return out
+
+
+def test_rows_statuses_and_failures_recorded(camp_file, reference):
+    rows = read_results(reference).to_pylist()
+    assert [r["sample"] for r in rows] == list(range(6))
+    camp = load_campaign(camp_file)
+    masses = [s["values"]["dual_arm.target.mass_kg"] for s in samples(camp)]
+    assert any(m <= 0 for m in masses) and any(m > 0 for m in masses)  # (the seed gives both)
+    for r, m in zip(rows, masses):
+        assert r["set.dual_arm.target.mass_kg"] == m
+        assert r["wall_time_s"] > 0
+        if m <= 0:
+            assert r["status"] == "error" and "dual_arm.target.mass_kg" in r["error"] and not r["success"]
+            assert r["metric.momentum_reduction"] is None
+        elif r["set.controller.params.gain_set"] == "seed":
+            assert r["status"] == "diverged" and r["t_end_s"] == pytest.approx(0.15) and not r["success"]
+            assert "simulation failed" in r["error"]
+        else:
+            assert r["status"] == "completed" and r["t_end_s"] == pytest.approx(0.2)
+            assert r["success"] == (r["metric.momentum_reduction"] >= 0.0005)
+
+
+def test_two_workers_via_cli_same_table_and_report(camp_file, reference, tmp_path, capsys):
+    out = tmp_path / "two"
+    assert main(["campaign", "run", str(camp_file), "--out", str(out), "--workers", "2"]) == 0
+    assert _table(out) == _table(reference)
+    assert "success" in capsys.readouterr().out
+    assert main(["campaign", "report", str(out)]) == 0
+    text = (out / "report.md").read_text()
+    assert "Wilson 95 % interval" in text and "## Success by `controller.params.gain_set`" in text
+    assert (out / "figures" / "hist_momentum_reduction.png").stat().st_size > 0
+    assert (out / "figures" / "scatter_momentum_reduction.png").stat().st_size > 0
+
+
+def test_resume_after_interrupt_runs_only_the_missing(camp_file, reference, tmp_path):
+    out = tmp_path / "resume"
+    seen = []
+
+    def stop_after_two(row):
+        seen.append(row["sample"])
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(CampaignInterrupted, match="2 of 6 samples"):
+        run_campaign(load_campaign(camp_file), out, workers=1, on_row=stop_after_two)
+    assert sorted(read_results(out).column("sample").to_pylist()) == sorted(seen)
+    res = run_campaign(load_campaign(camp_file), out, workers=1)
+    assert res.n_before == 2 and res.n_run == 4
+    assert _table(out) == _table(reference)
+    assert run_campaign(load_campaign(camp_file), out, workers=1).n_run == 0
+
+
+def test_rerun_command_reproduces_the_sample(camp_file, reference):
+    import tsrsim
+
+    camp = load_campaign(camp_file)
+    row = next(r for r in read_results(reference).to_pylist() if r["status"] == "completed")
+    words = shlex.split(rerun_command(camp.to_data(), row))
+    assert words[:3] == ["tsrsim", "run", "detumble"]
+    sets = [w for prev, w in zip(words, words[1:]) if prev == "--set"]
+    sc = tsrsim.load_scenario(words[2], sets)
+    assert sc.seed == row["seed"] and sc.dual_arm.target.mass_kg == row["set.dual_arm.target.mass_kg"]
+    import tempfile
+
+    with tempfile.TemporaryDirectory() as d:
+        summary = tsrsim.Simulation(sc).run(Path(d) / "x.mcap").summary
+        assert summary["momentum_reduction"] == row["metric.momentum_reduction"]
+
+
+def test_ray_engine_same_table(camp_file, reference, tmp_path):
+    pytest.importorskip("ray", reason="ray is not installed (pip install 'tsrsim[ray]')")
+    out = tmp_path / "ray"
+    res = run_campaign(load_campaign(camp_file), out, engine="ray", workers=2)
+    assert res.n_run == 6
+    assert _table(out) == _table(reference)
