@@ -119,17 +119,19 @@ def write_report(out: str | Path) -> Path:
             rate = f"{kk / len(sub):.3f}" if sub else "-"
             L.append(f"| {v} | {kk} | {len(sub)} | {rate} | [{a:.3f}, {b:.3f}] |")
         L.append("")
-    L += ["## Metrics", "", "| metric | n | mean | std | min | " + " | ".join(f"p{q}" for q in PERCENTILES)
+    completed = [r for r in rows if r["status"] == "completed"]
+    L += ["## Metrics", "", f"Over the {len(completed)} completed samples (a diverged run's metrics "
+          "describe its blow-up).", "", "| metric | n | mean | std | min | " + " | ".join(f"p{q}" for q in PERCENTILES)
           + " | max |", "|---" * (6 + len(PERCENTILES)) + "|"]
     for c in chosen:
-        s = describe(r.get(c) for r in rows)
+        s = describe(r.get(c) for r in completed)
         if s["n"] == 0:
             L.append(f"| {c.removeprefix('metric.')} | 0 |" + " - |" * (4 + len(PERCENTILES) + 1))
             continue
         L.append(f"| {c.removeprefix('metric.')} | {s['n']} | " + " | ".join(
             _fmt(s[x]) for x in ("mean", "std", "min", *[f"p{q}" for q in PERCENTILES], "max")) + " |")
     L.append("")
-    figs = _figures(out, rows, chosen, set_num)
+    figs = _figures(out, completed, chosen, set_num)
     if figs:
         L += ["## Figures", ""] + [f"![{f.stem}](figures/{f.name})" for f in figs] + [""]
     worst = sorted(rows, key=_worst_key(camp))[:N_WORST]
