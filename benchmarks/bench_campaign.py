@@ -68,7 +68,13 @@ def main() -> None:
                 continue
         for rep in range(args.repeats):
             for workers in (1, 2):  # interleaved: the load drifts over both alike
-                wall, over = _one(camp, engine, workers)
+                try:
+                    wall, over = _one(camp, engine, workers)
+                except Exception as exc:  # (a Ray cluster that does not start on a loaded machine)
+                    print(f"{engine} {workers} worker(s): failed: {exc}")
+                    continue
+                print(f"  {engine} {workers} worker(s), repeat {rep}: {wall:.2f} s, overhead/sample {over:.3f} s",
+                      flush=True)
                 walls.setdefault((engine, workers), []).append(wall)
                 walls.setdefault((engine, workers, "over"), []).append(over)
     for key, ws in walls.items():
@@ -79,7 +85,7 @@ def main() -> None:
         print(f"{engine:<6} {workers} worker(s): wall min {min(ws):7.2f} s median {statistics.median(ws):7.2f} s | "
               f"{args.samples / min(ws):6.2f} samples/s | overhead/sample min {min(ov):.3f} s "
               f"median {statistics.median(ov):.3f} s")
-        if workers == 2 and (engine, 1) in walls:
+        if workers == 2 and (engine, 1) in walls and len(walls[(engine, 1)]) == len(ws):
             eff = [a / (2 * b) for a, b in zip(walls[(engine, 1)], ws)]
             print(f"{engine:<6} parallel efficiency (same repeat): {', '.join(f'{e:.0%}' for e in eff)}")
     print(f"load average after: {' '.join(f'{x:.2f}' for x in os.getloadavg())}")

@@ -123,3 +123,33 @@ def test_ray_engine_same_table(camp_file, reference, tmp_path):
     res = run_campaign(load_campaign(camp_file), out, engine="ray", workers=2)
     assert res.n_run == 6
     assert _table(out) == _table(reference)
+
+
+def test_ctrl_c_writes_the_table_and_exits_130(camp_file, reference, tmp_path):
+    """SIGINT to the driver of ``tsrsim campaign run`` (its workers ignore it): exit 130, one
+    line, the table so far readable; the same command then completes the table."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    root = Path(__file__).resolve().parent.parent
+    out = tmp_path / "sigint"
+    cmd = [sys.executable, "-m", "tsrsim", "campaign", "run", str(camp_file), "--out", str(out), "--workers", "1"]
+    env = {**os.environ, "PYTHONPATH": str(root)}
+    proc = subprocess.Popen(cmd, cwd=root, env=env, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    deadline = time.monotonic() + 120
+    while not (out / "campaign.json").exists() and time.monotonic() < deadline and proc.poll() is None:
+        time.sleep(0.1)
+    time.sleep(1.0)
+    proc.send_signal(signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert err.strip().count("\n") == 0 and "interrupted:" in err and "Traceback" not in err
+    n = read_results(out).num_rows
+    assert n < 6
+    r = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    assert r.returncode == 0, r.stderr
+    assert f"({n} already there)" in r.stdout or n == 0
+    assert _table(out) == _table(reference)

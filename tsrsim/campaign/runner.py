@@ -29,6 +29,12 @@ class CampaignInterrupted(TsrsimError):
     exit_code = 130
 
 
+class EngineError(TsrsimError):
+    """The engine could not start (a Ray cluster that does not come up or cannot be joined)."""
+
+    exit_code = 1
+
+
 @dataclass
 class CampaignRun:
     out: Path
@@ -114,9 +120,13 @@ def _ray(todo: list[dict], workers: int, address: str | None):
         # Workers of a local cluster import tsrsim from where the driver does.
         path = os.pathsep.join(p for p in sys.path if p)
         kwargs = {"address": address} if address else {"num_cpus": workers}
-        ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
-                 runtime_env={"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": "egl"}} if not address else None,
-                 **kwargs)
+        try:
+            ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+                     runtime_env={"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": "egl"}} if not address else None,
+                     **kwargs)
+        except Exception as exc:  # (Ray raises plain Exceptions, ConnectionErrors, ...)
+            where = f"join the Ray cluster at {address}" if address else "start a local Ray cluster"
+            raise EngineError(f"--engine ray: could not {where}: {str(exc).splitlines()[0]}") from None
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
     pending: list = []
     queue = list(todo)
@@ -164,13 +174,13 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
             "keep_logs": keep_logs, "versions": versions(engine),
             "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "resumed_with": len(done & set(range(camp.n_total)))}
     (out / "campaign.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
-    todo = tasks(camp, todo_idx, keep_logs, log_dir)
     set_cols = list(camp.dispersions)
     t0 = time.perf_counter()
     n_run = n_ok = 0
-    bar = _bar(len(todo)) if progress else None
+    bar = _bar(len(todo_idx)) if progress else None
     checked = False
     try:
+        todo = tasks(camp, todo_idx, keep_logs, log_dir)
         if todo:
             rows = _local(todo, workers) if engine == "local" else _ray(todo, workers, address)
             for row in rows:
@@ -198,7 +208,7 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
     from tsrsim.campaign.store import read_results
 
     n_success = sum(bool(s) for s in read_results(out).column("success").to_pylist())
-    return CampaignRun(out=out, n_total=camp.n_total, n_before=camp.n_total - len(todo), n_run=n_run,
+    return CampaignRun(out=out, n_total=camp.n_total, n_before=camp.n_total - len(todo_idx), n_run=n_run,
                        n_success=n_success, n_rows=n_rows, wall_time_s=time.perf_counter() - t0)
 
 
