@@ -25,7 +25,7 @@ dispersions:
   dual_arm.target.mass_kg: {dist: uniform, low: -100.0, high: 400.0}
 metrics: [momentum_reduction]
 success:
-  - {metric: momentum_reduction, op: ">=", value: 0.0005}
+  - {metric: momentum_reduction, op: ">=", value: 0.0004}
 """
 
 
@@ -56,6 +56,7 @@ def test_rows_statuses_and_failures_recorded(camp_file, reference):
     camp = load_campaign(camp_file)
     masses = [s["values"]["dual_arm.target.mass_kg"] for s in samples(camp)]
     assert any(m <= 0 for m in masses) and any(m > 0 for m in masses)  # (the seed gives both)
+    assert {r["success"] for r in rows} == {True, False}
     for r, m in zip(rows, masses):
         assert r["set.dual_arm.target.mass_kg"] == m
         assert r["wall_time_s"] > 0
@@ -67,7 +68,7 @@ def test_rows_statuses_and_failures_recorded(camp_file, reference):
             assert "simulation failed" in r["error"]
         else:
             assert r["status"] == "completed" and r["t_end_s"] == pytest.approx(0.2)
-            assert r["success"] == (r["metric.momentum_reduction"] >= 0.0005)
+            assert r["success"] == (r["metric.momentum_reduction"] >= 0.0004)
 
 
 def test_two_workers_via_cli_same_table_and_report(camp_file, reference, tmp_path, capsys):
@@ -147,9 +148,15 @@ def test_ctrl_c_writes_the_table_and_exits_130(camp_file, reference, tmp_path):
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert err.strip().count("\n") == 0 and "interrupted:" in err and "Traceback" not in err
-    n = read_results(out).num_rows
-    assert n < 6
-    r = subprocess.run(cmd, cwd=root, env=env, capture_output=True, text=True, timeout=300)
+    first = set(read_results(out).column("sample").to_pylist())
+    assert len(first) < 6
+    # The rest, keeping the logs of failures (not a change of the campaign: the folder is resumed).
+    r = subprocess.run(cmd + ["--keep-logs", "failures"], cwd=root, env=env, capture_output=True, text=True,
+                       timeout=300)
     assert r.returncode == 0, r.stderr
-    assert f"({n} already there)" in r.stdout or n == 0
+    assert f"({len(first)} already there)" in r.stdout or not first
     assert _table(out) == _table(reference)
+    # A log for each sample run now that ran (not an 'error' before the run) and did not succeed.
+    expected = {f"sample_{row['sample']:06d}.mcap" for row in read_results(out).to_pylist()
+                if row["sample"] not in first and row["status"] != "error" and not row["success"]}
+    assert expected and {p.name for p in (out / "logs").glob("*.mcap")} == expected
