@@ -216,3 +216,34 @@ def test_folder_of_another_campaign_is_refused(tmp_path):
         _check_folder(c, out)
     (out / "campaign.json").write_text(json.dumps({"campaign": {**c.to_data(), "samples": 99}}))
     _check_folder(c, out)  # random sampling: more (or fewer) samples extend the same table
+
+
+def test_unknown_success_metric_is_the_campaign_files_error(tmp_path):
+    from tsrsim.campaign.runner import _check_metrics
+
+    p = _write(tmp_path, BASE + "success:\n  - {metric: momentum_reductio, op: '>=', value: 0.9}\n")
+    row = {"sample": 0, "status": "completed", "metric.momentum_reduction": 0.5}
+    with pytest.raises(ScenarioError) as err:
+        _check_metrics(load_campaign(p), row)
+    assert err.value.source == str(p) and err.value.key == "success[0].metric"
+    assert "momentum_reduction" in str(err.value)
+
+
+def test_store_keeps_columns_a_first_row_lacks_and_merges_in_sample_order(tmp_path):
+    from tsrsim.campaign.store import ResultStore, read_results
+
+    st = ResultStore(tmp_path, flush_rows=2)
+    st.add({"sample": 3, "seed": 1, "status": "error", "error": "bad", "success": False, "t_end_s": None,
+            "set.k": 1.0, "wall_time_s": 0.1})
+    st.add({"sample": 1, "seed": 2, "status": "completed", "error": None, "success": True, "t_end_s": 0.2,
+            "set.k": 2.0, "metric.m": 5, "metric.ok": True, "wall_time_s": 0.2})  # -> a part
+    st.add({"sample": 0, "seed": 3, "status": "completed", "error": None, "success": True, "t_end_s": 0.2,
+            "set.k": 3.0, "metric.m": 2.5, "metric.ok": False, "wall_time_s": 0.3})
+    assert st.done() == {1, 3}
+    assert st.merge(["k"]) == 3 and not (tmp_path / "parts").exists()
+    t = read_results(tmp_path)
+    assert t.column_names == ["sample", "seed", "status", "error", "success", "t_end_s", "set.k", "metric.m",
+                              "metric.ok", "wall_time_s"]
+    assert t.column("sample").to_pylist() == [0, 1, 3]
+    assert t.column("metric.m").to_pylist() == [2.5, 5.0, None]  # int and float: float
+    assert t.column("metric.ok").to_pylist() == [False, True, None]
