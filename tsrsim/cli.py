@@ -269,10 +269,12 @@ COMMANDS = {
     "compare": "run variants of a scenario and compare their metrics",
     "results": "run a publication's reproduction matrix and write docs/results.md",
     "render": "a video (MP4, GIF or PNG frames) of a logged run",
+    "campaign": "Monte Carlo dispersions and sweeps of a scenario, on a process pool or on Ray",
 }
 _BUILDERS = {"run": _add_run, "summary": _add_summary, "replay": _add_replay, "validate": _add_validate,
              "list": _add_list, "plot": _plugin("tsrsim.analysis.plotting"), "compare": _plugin("tsrsim.analysis.compare"),
-             "results": _plugin("tsrsim.analysis.results"), "render": _plugin("tsrsim.render")}
+             "results": _plugin("tsrsim.analysis.results"), "render": _plugin("tsrsim.render"),
+             "campaign": _plugin("tsrsim.campaign.cli")}
 
 
 def _command_of(argv) -> str | None:
