@@ -9,6 +9,7 @@ import pytest
 from matplotlib.image import imread
 
 from tsrsim.analysis import plotting
+from tsrsim.systems.dual_arm import figures as dual_arm_figures
 from tsrsim.errors import LogError, TsrsimError
 from tsrsim.io.log import LogWriter
 from tsrsim.analysis.plotting import load_runs, plot_logs, plot_runs, register_figure
@@ -138,7 +139,7 @@ def test_a_second_system_plugs_in_with_register_figure(tmp_path, monkeypatch):
 def test_target_attitude_rate_matches_the_logged_target_spin(logs):
     """theta_t = base_theta + a1 + a2 + a3 differentiated gives the target's own body rate (MuJoCo cvel)."""
     (run,) = load_runs([logs["none"]])
-    t, theta = plotting.target_attitude(run)
+    t, theta = dual_arm_figures.target_attitude(run)
     tw, w = run.series("/dual_arm/momentum", "target_rate")
     np.testing.assert_array_equal(t, tw)
     rate = np.gradient(theta, t)[1:-1]  # central differences: O(dt^2) error
@@ -148,8 +149,8 @@ def test_target_attitude_rate_matches_the_logged_target_spin(logs):
 
 def test_derivative_is_exact_for_a_quadratic():
     t = np.linspace(0.0, 2.0, 41)
-    np.testing.assert_allclose(plotting._derivative(t, 3 * t**2 - t)[1:-1], (6 * t - 1)[1:-1], atol=1e-12)
-    assert np.isnan(plotting._derivative(t[:1], t[:1])).all()
+    np.testing.assert_allclose(plotting.derivative(t, 3 * t**2 - t)[1:-1], (6 * t - 1)[1:-1], atol=1e-12)
+    assert np.isnan(plotting.derivative(t[:1], t[:1])).all()
 
 
 def _cli(*args):

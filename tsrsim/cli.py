@@ -247,7 +247,7 @@ COMMANDS = {
     "replay": "re-simulate a log from what it embeds",
     "validate": "check a scenario (and its controller params)",
     "list": "bundled scenarios, controllers and models",
-    "plot": "PNG figures of one log, or of several logs overlaid",
+    "plot": "figures (PNG, SVG or PDF) of one log, or of several logs overlaid",
     "compare": "run variants of a scenario and compare their metrics",
     "results": "run a publication's reproduction matrix and write docs/results.md",
 }

@@ -1,11 +1,13 @@
 """``tsrsim compare``: run variants of one scenario and put their metrics side by side.
 
-    tsrsim compare vbar_capture --contact analytic,mujoco
     tsrsim compare vbar_capture --controller artc,tc --out-dir runs/compare
+    tsrsim compare detumble --vary dual_arm.target.mass_kg=150,200,250
+    tsrsim compare vbar_capture --contact analytic,mujoco     # a system's shorthand of --vary
 
-Each variant is the scenario with one override (``tsr.contact.model=...`` or
+Each variant is the scenario with one override (``--vary KEY=a,b``: ``KEY=a``, ``KEY=b``; or
 ``controller.name=...``); every run is logged, summarised from its log, and the logs are
-plotted overlaid (``tsrsim plot``).
+plotted overlaid (``tsrsim plot``). A system's plug-in may name shorthands of ``--vary`` for
+its keys (``SystemPlugin.compare``: the TSR's ``--contact`` varies its contact model).
 """
 from __future__ import annotations
 
@@ -18,15 +20,41 @@ from tsrsim.core.loop import Simulation
 from tsrsim.analysis.summary import summarize
 
 
+def _shorthands() -> list[tuple[str, str, str, str]]:
+    """(option, key, help, system) of every registered system's ``tsrsim compare`` shorthand."""
+    from tsrsim import systems
+
+    out, seen = [], set()
+    for name in systems.available():
+        for option, key, help_ in systems.get(name).compare:
+            if option not in seen:
+                seen.add(option)
+                out.append((option, key, help_, name))
+    return out
+
+
+def _vary(text: str) -> tuple[str, list[str]]:
+    key, sep, values = text.partition("=")
+    vals = [v for v in values.split(",") if v]
+    if not sep or not key or not vals:
+        raise TsrsimError(f"compare --vary: expected KEY=a,b (e.g. dual_arm.target.mass_kg=150,200), got {text!r}")
+    return key, vals
+
+
 def variants_from_args(args) -> list[tuple[str, str | None, list[str]]]:
     """(label, controller or None, overrides) of each variant."""
     out = []
-    if args.contact:
-        out += [(f"contact={c}", None, [f"tsr.contact.model={c}"]) for c in args.contact.split(",") if c]
+    for option, key, _, _ in _shorthands():
+        given = getattr(args, option.replace("-", "_"), None)
+        if given:
+            out += [(f"{option}={v}", None, [f"{key}={v}"]) for v in given.split(",") if v]
+    for text in getattr(args, "vary", None) or []:
+        key, vals = _vary(text)
+        out += [(f"{key}={v}", None, [f"{key}={v}"]) for v in vals]
     if args.controller:
         out += [(f"controller={c}", c, []) for c in args.controller.split(",") if c]
     if len(out) < 2:
-        raise TsrsimError("compare: give at least two variants, e.g. --contact analytic,mujoco or --controller artc,tc")
+        raise TsrsimError("compare: give at least two variants, e.g. --controller artc,tc or --vary KEY=a,b")
     return out
 
 
@@ -34,16 +62,19 @@ def load_variants(scenario: str, variants, base_overrides=(), duration: float | 
     """(label, Scenario) of every variant, all validated before any runs. Each variant's
     options apply as on the command line (tsrsim.scenario.OPTION_ORDER): its controller, then
     ``duration``, then ``base_overrides`` (the --set of every variant), then its own override."""
+    short = {option: (key, system) for option, key, _, system in _shorthands()}
     out = []
     for label, controller, overrides in variants:
         try:
             sc = load_scenario(scenario, list(base_overrides) + list(overrides), controller=controller,
                                duration=duration)
         except ScenarioError as exc:
-            if label.startswith("contact=") and exc.key.startswith("tsr."):
-                raise TsrsimError(f"compare --contact: {exc.source}: the contact model is a TSR key "
-                                  f"(tsr.contact.model) and this scenario's system is not 'tsr'; "
-                                  f"there is nothing to compare") from None
+            option = label.partition("=")[0]
+            if option in short and exc.key.startswith(f"{short[option][1]}."):
+                key, system = short[option]
+                raise TsrsimError(f"compare --{option}: {exc.source}: --{option} varies {key}, a key of system "
+                                  f"'{system}', and this scenario's system is not '{system}'; there is nothing "
+                                  f"to compare") from None
             raise
         out.append((label, sc))
     return out
@@ -92,8 +123,11 @@ def side_by_side(rows: list[dict], keys: list[str] | None = None) -> str:
 def add_cli(sub) -> None:
     p = sub.add_parser("compare", help="run variants of a scenario and compare their metrics")
     p.add_argument("scenario")
-    p.add_argument("--contact", help="comma-separated contact models (analytic,mujoco)")
     p.add_argument("--controller", help="comma-separated controllers (e.g. artc,tc)")
+    p.add_argument("--vary", action="append", metavar="KEY=a,b",
+                   help="variants of one scenario key, one run per value (repeatable)")
+    for option, key, help_, system in _shorthands():
+        p.add_argument(f"--{option}", help=f"{help_}: --vary {key}=... (system {system})")
     p.add_argument("--set", action="append", metavar="KEY=VALUE", help="override for every variant")
     p.add_argument("--duration", type=float)
     p.add_argument("--out-dir", default="runs/compare", help="logs and overlay figures")

@@ -1,26 +1,42 @@
-"""Figures of runs from their MCAP logs alone (``tsrsim plot``), equivalent to the seeds' figures.
+"""Figures of runs from their MCAP logs alone (``tsrsim plot``): the generic machinery.
 
 One log gives the figures of that run; several logs (of one system) give the same figures with
 the runs overlaid, plus the comparison figures (``min_runs > 1``). Each run keeps one colour in
 every figure; the legend names the runs (``--label``, else ``<scenario> / <controller>`` from the
 log's metadata), with ``(truncated)`` after a log the writer did not finish.
 
+This module names no system: each system's plug-in (:class:`tsrsim.systems.SystemPlugin`)
+names the modules that register its figures (``figures``), imported when its logs are plotted.
+
 Library use (a notebook too)::
 
     from tsrsim.analysis.plotting import plot_logs
-    paths = plot_logs(["runs/a.mcap", "runs/b.mcap"], "figures", labels=["A", "B"])
+    paths = plot_logs(["runs/a.mcap", "runs/b.mcap"], "figures", labels=["A", "B"], fmt="pdf", style="paper")
 
 or :func:`load_runs` + :func:`plot_runs` for the report of skipped figures and notes.
 
 Extension point: :data:`FIGURES` maps a system name (metadata ``tsrsim.system``) to its figures,
-in output order. A figure is added with the decorator::
+in output order. A figure is added with the decorator (in the system's figures module)::
 
-    @register_figure("tsr", "fig9_7_tether.png")
-    def _tether(runs: Sequence[Run], notes: list[str]) -> Figure: ...
+    @register_figure("my_system", "fig1_position")        # written as fig1_position.png / .svg / .pdf
+    def _position(runs: Sequence[Run], notes: list[str]) -> Figure:
+        fig, axes = new_figure(2, 1, "Position and thrust")
+        panel(axes[0, 0], "a", "position", "x (m)")
+        ...
+        return finish(fig, axes, runs)
 
 The function gets every run of the call (all of that system), returns a
-:class:`matplotlib.figure.Figure`, appends a line to ``notes`` for each run it leaves out, and
-raises :class:`SkipFigure` with the reason when no run has the data it needs.
+:class:`matplotlib.figure.Figure` (made with :func:`new_figure`, so that ``--style`` applies),
+appends a line to ``notes`` for each run it leaves out, and raises :class:`SkipFigure` with the
+reason when no run has the data it needs. After it returns, every panel with nothing to show
+(no finite data, or every value within :data:`ZERO_ATOL` of zero on a linear axis: round-off,
+not a signal) is left out with a note (:func:`prune_empty_panels`); a figure left with no panel
+is skipped.
+
+Formats: PNG (raster), SVG and PDF (vector; text as paths in SVG, TrueType in PDF). Styles
+(:data:`STYLES`): ``default`` (screen) and ``paper`` (two-column journal sizes: one-column
+figures 3.5 in wide, wider grids the 7.16 in text width; 8 pt serif text; no figure title, the
+caption says it; PNG at 300 dpi).
 
 Headless by construction: figures are :class:`~matplotlib.figure.Figure` objects drawn on an
 explicit Agg canvas, never through ``pyplot``. So no display is needed and importing this module
@@ -29,8 +45,11 @@ import would break a notebook's inline figures).
 """
 from __future__ import annotations
 
+import contextlib
+import contextvars
 import json
 import os
+import re
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING, Callable, Sequence
@@ -44,11 +63,17 @@ if TYPE_CHECKING:  # matplotlib is imported when a figure is drawn: `tsrsim run`
     from matplotlib.figure import Figure
     from matplotlib.lines import Line2D
 
-__all__ = ["FIGURES", "FigureSpec", "PlotReport", "Run", "SkipFigure", "add_cli", "load_runs",
-           "plot_logs", "plot_runs", "register_figure"]
+__all__ = ["CONTROLLER_TOPIC", "FIGURES", "FORMATS", "STYLES", "ZERO_ATOL", "FigureSpec", "PlotReport", "Run",
+           "SkipFigure", "Style", "add_cli", "axes_without_units", "controlled_runs", "derivative", "draw_figure",
+           "finish", "legend_key", "load_runs", "new_figure", "panel", "plot_logs", "plot_runs", "positive",
+           "prune_empty_panels", "register_figure"]
 
-DPI = 120
-_ROW_HEIGHT_IN = 2.0
+#: the loop's controller-state topic (every system's)
+CONTROLLER_TOPIC = "/controller/state"
+#: output formats: raster PNG, vector SVG and PDF
+FORMATS = ("png", "svg", "pdf")
+#: a panel whose drawn values are all within this of zero (on a linear axis) shows round-off, not a signal
+ZERO_ATOL = 1e-9
 
 
 # --------------------------------------------------------------------------- runs
@@ -76,6 +101,10 @@ class Run:
     def has(self, topic: str) -> bool:
         """Whether the log holds at least one message on ``topic``."""
         return bool(self.log.messages.get(topic))
+
+    def fields(self, topic: str) -> dict:
+        """The first message on ``topic`` (its field names), or {} if there is none."""
+        return self.log.messages[topic][0][1] if self.has(topic) else {}
 
     def series(self, topic: str, key: str, width: int | None = None) -> tuple[np.ndarray, np.ndarray]:
         """``(t_s, values)`` of ``key`` on ``topic`` as floats (cached); ``width``: the length of a
@@ -151,11 +180,20 @@ FigureFn = Callable[[Sequence[Run], list], "Figure"]
 
 @dataclass(frozen=True)
 class FigureSpec:
-    """A figure of one system: output file name, drawing function, runs needed (2+: a comparison)."""
+    """A figure of one system: registered file name (``<stem>.png``), drawing function, runs
+    needed (2+: a comparison)."""
 
     filename: str
     func: FigureFn
     min_runs: int = 1
+
+    @property
+    def stem(self) -> str:
+        return self.filename[: -len(".png")] if self.filename.endswith(".png") else self.filename
+
+    def file(self, fmt: str = "png") -> str:
+        """The output file name in format ``fmt``."""
+        return f"{self.stem}.{fmt}"
 
 
 FIGURES: dict[str, list[FigureSpec]] = {}
@@ -163,9 +201,12 @@ FIGURES: dict[str, list[FigureSpec]] = {}
 
 
 def register_figure(system: str, filename: str, *, min_runs: int = 1) -> Callable[[FigureFn], FigureFn]:
-    """Decorator adding a figure function to :data:`FIGURES` for ``system``."""
-    if not filename.endswith(".png"):
-        raise ValueError(f"filename: expected a .png name, found {filename!r}")
+    """Decorator adding a figure function to :data:`FIGURES` for ``system``; ``filename`` is
+    the figure's stem, or the stem with ``.png`` (the format is chosen when plotting)."""
+    stem = filename[: -len(".png")] if filename.endswith(".png") else filename
+    if not re.fullmatch(r"[A-Za-z0-9_\-]+", stem):
+        raise ValueError(f"filename: expected a file stem (letters, digits, _ or -) or <stem>.png, found {filename!r}")
+    filename = f"{stem}.png"
 
     def decorate(func: FigureFn) -> FigureFn:
         specs = FIGURES.setdefault(system, [])
@@ -191,6 +232,78 @@ def _load_figures(system: str) -> None:
         importlib.import_module(module)
 
 
+# --------------------------------------------------------------------------- styles
+@dataclass(frozen=True)
+class Style:
+    """Sizes and fonts of the figures.
+
+    Attributes:
+      name: ``--style`` value.
+      rc: matplotlib rcParams set while a figure is drawn and saved.
+      dpi: resolution of PNG output.
+      row_in: height of one row of panels, in.
+      header_in: height of the title and legend band, in.
+      one_column_in / two_column_in: figure widths (in) for a grid of one column / wider grids
+        (None: the figure's own width).
+      title: whether the figure title (suptitle) is drawn.
+    """
+
+    name: str
+    rc: dict
+    dpi: int
+    row_in: float
+    header_in: float
+    one_column_in: float | None = None
+    two_column_in: float | None = None
+    title: bool = True
+
+    def size(self, nrows: int, ncols: int, width_in: float, height_in: float | None) -> tuple[float, float]:
+        """Figure size (in) of an ``nrows`` x ``ncols`` grid asked for as ``width_in`` x
+        ``height_in`` (None: rows of :attr:`row_in`) in the default style."""
+        if self.one_column_in is None:
+            return width_in, (self.header_in + self.row_in * nrows if height_in is None else height_in)
+        width = self.one_column_in if ncols == 1 else self.two_column_in
+        if height_in is not None:  # e.g. x-y panels of equal scales: keep the asked proportions
+            return width, height_in * width / width_in
+        return width, self.header_in + self.row_in * nrows
+
+
+#: ``--style`` presets. ``paper``: an IEEE/Elsevier-like two-column page (column 3.5 in, text
+#: width 7.16 in), 8 pt text, TrueType fonts in PDF (no Type 3: journals refuse them).
+STYLES = {
+    "default": Style("default", rc={}, dpi=120, row_in=2.0, header_in=0.9),
+    "paper": Style("paper", rc={
+        "font.size": 8, "axes.titlesize": 8, "axes.labelsize": 8, "xtick.labelsize": 7, "ytick.labelsize": 7,
+        "legend.fontsize": 7, "figure.titlesize": 8, "font.family": "serif", "mathtext.fontset": "dejavuserif",
+        "lines.linewidth": 1.0, "axes.linewidth": 0.6, "grid.linewidth": 0.4, "xtick.major.width": 0.6,
+        "ytick.major.width": 0.6, "xtick.major.size": 2.5, "ytick.major.size": 2.5, "legend.frameon": False,
+        "pdf.fonttype": 42, "ps.fonttype": 42, "savefig.pad_inches": 0.02,
+    }, dpi=300, row_in=1.25, header_in=0.45, one_column_in=3.5, two_column_in=7.16, title=False),
+}
+_STYLE: contextvars.ContextVar[Style] = contextvars.ContextVar("tsrsim_plot_style", default=STYLES["default"])
+
+
+def _style(style: str | Style) -> Style:
+    if isinstance(style, Style):
+        return style
+    try:
+        return STYLES[style]
+    except KeyError:
+        raise TsrsimError(f"plot: unknown style {style!r}; expected one of: {', '.join(STYLES)}") from None
+
+
+@contextlib.contextmanager
+def _styled(style: Style):
+    import matplotlib
+
+    token = _STYLE.set(style)
+    try:
+        with matplotlib.rc_context(style.rc):
+            yield
+    finally:
+        _STYLE.reset(token)
+
+
 # --------------------------------------------------------------------------- rendering
 @dataclass
 class PlotReport:
@@ -201,15 +314,33 @@ class PlotReport:
     notes: list[str] = field(default_factory=list)
 
 
-def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> PlotReport:
-    """Draw every registered figure of the runs' system into ``out_dir`` (created if needed).
+def draw_figure(spec: FigureSpec, runs: Sequence[Run], notes: list[str], style: str | Style = "default") -> Figure:
+    """``spec``'s figure of ``runs`` in ``style``, its empty panels left out (noted in ``notes``).
+
+    Raises :class:`SkipFigure` when no run has the data, or no panel is left."""
+    st = _style(style)
+    with _styled(st):
+        fig = spec.func(runs, notes)
+        if not prune_empty_panels(fig, notes):
+            raise SkipFigure("nothing to show: every panel is empty or zero within "
+                             f"{ZERO_ATOL:g} (see the notes)")
+    return fig
+
+
+def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike, fmt: str = "png",
+              style: str | Style = "default") -> PlotReport:
+    """Draw every registered figure of the runs' system into ``out_dir`` (created if needed),
+    as ``fmt`` (:data:`FORMATS`) in ``style`` (:data:`STYLES`).
 
     Raises:
-      TsrsimError: no runs, runs of different systems, a system without figures, or an
-        output directory / file that cannot be written.
+      TsrsimError: no runs, runs of different systems, a system without figures, an unknown
+        format or style, or an output directory / file that cannot be written.
     """
     if not runs:
         raise TsrsimError("plot: no runs to plot")
+    if fmt not in FORMATS:
+        raise TsrsimError(f"plot: unknown format {fmt!r}; expected one of: {', '.join(FORMATS)}")
+    st = _style(style)
     _check_one_system([run.log for run in runs])
     system = runs[0].system
     _load_figures(system)
@@ -224,323 +355,240 @@ def plot_runs(runs: Sequence[Run], out_dir: str | os.PathLike) -> PlotReport:
         raise TsrsimError(f"{out}: cannot create the output directory: {exc.strerror}") from None
     report = PlotReport()
     for spec in specs:
+        name = spec.file(fmt)
         if len(runs) < spec.min_runs:
-            report.skipped.append((spec.filename, f"needs {spec.min_runs} or more logs"))
+            report.skipped.append((name, f"needs {spec.min_runs} or more logs"))
             continue
         notes: list[str] = []
         try:
-            fig = spec.func(runs, notes)
+            fig = draw_figure(spec, runs, notes, st)
         except SkipFigure as exc:
-            report.skipped.append((spec.filename, str(exc)))
+            report.skipped.append((name, str(exc)))
             continue
         finally:
-            report.notes.extend(f"{spec.filename}: {n}" for n in notes)
-        path = out / spec.filename
+            report.notes.extend(f"{name}: {n}" for n in notes)
+        path = out / name
         try:
-            fig.savefig(path, dpi=DPI)
+            with _styled(st):
+                fig.savefig(path, format=fmt, dpi=st.dpi, metadata=_metadata(fmt))
         except OSError as exc:
             raise TsrsimError(f"{path}: cannot write the figure: {exc.strerror}") from None
         report.written.append(path)
     return report
 
 
-def plot_logs(paths: list, out_dir, labels: list[str] | None = None) -> list[Path]:
-    """Write the figures of the logs ``paths`` (overlaid if several) to ``out_dir`` as PNG.
+def _metadata(fmt: str) -> dict:
+    """File metadata without the creation date, so that one log gives the same file twice."""
+    if fmt == "pdf":
+        return {"Creator": "tsrsim", "Producer": None, "CreationDate": None}
+    if fmt == "svg":
+        return {"Creator": "tsrsim", "Date": None}
+    return {"Software": "tsrsim"}
+
+
+def plot_logs(paths: list, out_dir, labels: list[str] | None = None, fmt: str = "png",
+              style: str | Style = "default") -> list[Path]:
+    """Write the figures of the logs ``paths`` (overlaid if several) to ``out_dir``.
 
     Returns the files written. Figures whose data no log holds are skipped (:func:`plot_runs`
-    reports which and why). Raises as :func:`load_runs`.
+    reports which and why). Raises as :func:`load_runs` and :func:`plot_runs`.
     """
-    return plot_runs(load_runs(paths, labels), out_dir).written
+    return plot_runs(load_runs(paths, labels), out_dir, fmt, style).written
 
 
 # --------------------------------------------------------------------------- figure helpers
-def _figure(nrows: int, ncols: int, title: str, width_in: float = 8.0):
-    """A constrained-layout figure on an Agg canvas and its axes as a 2-D array."""
+def new_figure(nrows: int, ncols: int, title: str, width_in: float = 8.0, *, height_in: float | None = None,
+               sharex: bool = True):
+    """A constrained-layout figure on an Agg canvas and its axes as a 2-D array, sized by the
+    current style (``width_in`` / ``height_in``: the default style's size)."""
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
-    fig = Figure(figsize=(width_in, 0.9 + _ROW_HEIGHT_IN * nrows), layout="constrained")
+    st = _STYLE.get()
+    fig = Figure(figsize=st.size(nrows, ncols, width_in, height_in), layout="constrained")
     FigureCanvasAgg(fig)
-    axes = fig.subplots(nrows, ncols, sharex=True, squeeze=False)
-    fig.suptitle(title)
+    axes = fig.subplots(nrows, ncols, sharex=sharex, squeeze=False)
+    if st.title:
+        fig.suptitle(title)
     return fig, axes
 
 
-def _finish(fig: Figure, axes: np.ndarray, runs: Sequence[Run], extra: Sequence[Line2D] = ()) -> Figure:
-    """Grid, time labels on the bottom row, one figure legend naming the runs drawn."""
+def finish(fig: Figure, axes: np.ndarray, runs: Sequence[Run], extra: Sequence[Line2D] = (),
+           xlabel: str | None = "t (s)") -> Figure:
+    """Grid, ``xlabel`` on the bottom row, one figure legend naming the runs drawn."""
     for ax in axes.flat:
         if ax.axison:
             ax.grid(True, alpha=0.3)
-    for ax in axes[-1]:
-        ax.set_xlabel("t (s)")
-    handles = [_key(r.color, r.label) for r in runs] + list(extra)
-    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 3), fontsize="small")
+    if xlabel is not None:
+        for ax in axes[-1]:
+            ax.set_xlabel(xlabel)
+    handles = [legend_key(r.color, r.label) for r in runs] + list(extra)
+    narrow = _STYLE.get().one_column_in is not None and axes.shape[1] == 1
+    fig.legend(handles=handles, loc="outside lower center", ncols=min(len(handles), 2 if narrow else 3),
+               fontsize="small")
     return fig
 
 
-def _key(color: str, label: str, linestyle: str = "-") -> Line2D:
+def legend_key(color: str, label: str, linestyle: str = "-") -> Line2D:
     """A legend entry (a line not drawn in any axes)."""
     from matplotlib.lines import Line2D
 
     return Line2D([], [], color=color, linestyle=linestyle, label=label)
 
 
-def _panel(ax, letter: str, title: str, ylabel: str) -> None:
-    ax.set_title(f"({letter}) {title}", fontsize="medium", loc="left")
+def panel(ax, letter: str, title: str, ylabel: str) -> None:
+    """Title ``(letter) title`` and the y label (with its unit: ``name (unit)``, ``(-)`` if none)."""
+    ax.set_title(f"({letter}) {title}", fontsize="medium", loc="left", wrap=_STYLE.get().one_column_in is not None)
     ax.set_ylabel(ylabel)
 
 
-def _positive(y: np.ndarray) -> np.ndarray:
+def positive(y: np.ndarray) -> np.ndarray:
     """``y`` with non-positive entries as NaN, so that a log axis leaves them out."""
     y = np.array(y, dtype=float)
     y[~(y > 0)] = np.nan
     return y
 
 
-def _derivative(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+def derivative(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     """dy/dt by central differences (one-sided at the ends); NaN if fewer than 2 samples."""
     if len(t) < 2:
         return np.full(len(t), np.nan)
     return np.gradient(y, t, axis=0)
 
 
-# --------------------------------------------------------------------------- dual-arm figures
-# Seed 001 (Zhang et al. 2017), section 5: Figs. 3-9; docs/model/dual-arm.md.
-_DA = "dual_arm"
-_STATE, _COMMAND, _MOMENTUM, _CTRL = "/dual_arm/state", "/dual_arm/command", "/dual_arm/momentum", "/controller/state"
-_Q = ("base_theta", "a1", "a2", "a3", "b1", "b2", "b3")  # order of the controller's vectors
-_N = len(_Q)
-_BAND_ZOOM = 5.0  # a band wider than this times the peak |s| is left outside the axis
-_Q_TEX = (r"\theta_b", "a_1", "a_2", "a_3", "b_1", "b_2", "b_3")
+def controlled_runs(runs: Sequence[Run], notes: list[str], need: str = "e", needs_what: str | None = None) -> list[Run]:
+    """The runs whose log has :data:`CONTROLLER_TOPIC` with field ``need``; notes the others.
 
-
-def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e", needs_what: str | None = None) -> list[Run]:
-    """The runs whose log has ``/controller/state`` with field ``need``; notes the others.
-
-    ``needs_what`` names what is missing in the skip message when no run has ``need``
-    (default: the dual-arm wording)."""
+    Raises :class:`SkipFigure` when none has it: ``no log has <needs_what>`` (default: the
+    topic and the runs' controllers)."""
     keep = []
     for run in runs:
-        if run.has(_CTRL) and need in run.log.messages[_CTRL][0][1]:
+        if need in run.fields(CONTROLLER_TOPIC):
             keep.append(run)
         else:
             ctrl = run.meta.get("controller", "?")
-            what = f"no field '{need}' on {_CTRL}" if run.has(_CTRL) else f"no {_CTRL}"
+            what = f"no field '{need}' on {CONTROLLER_TOPIC}" if run.has(CONTROLLER_TOPIC) else f"no {CONTROLLER_TOPIC}"
             notes.append(f"{run.label}: {what} (controller {ctrl}); not drawn")
     if not keep:
-        what = needs_what or ("adaptive gains k (controller tde_asmc)" if need == "k" else None)
-        raise SkipFigure(f"no log has {what or f'{_CTRL} (controller none)'}")
+        ctrls = ", ".join(dict.fromkeys(run.meta.get("controller", "?") for run in runs))
+        raise SkipFigure(f"no log has {needs_what or f'{CONTROLLER_TOPIC} (controller {ctrls})'}")
     return keep
 
 
-def _ctrl(run: Run, key: str) -> tuple[np.ndarray, np.ndarray]:
-    return run.series(_CTRL, key, _N)
+# --------------------------------------------------------------------------- empty panels
+def _data_lines(ax):
+    """The lines of ``ax`` drawn in data coordinates (not reference lines such as axhline)."""
+    return [line for line in ax.get_lines() if line.get_transform() is ax.transData]
 
 
-@register_figure(_DA, "fig3_base.png")
-def fig3_base(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Base attitude tracking errors and base torque (seed Fig. 3 (a)-(d))."""
-    runs = _controlled(runs, notes)
-    fig, axes = _figure(4, 1, "Base tracking errors and base torque (cf. seed Fig. 3)")
-    ax = axes[:, 0]
-    _panel(ax[0], "a", "base attitude error", r"$e_{\theta_b}$ (rad)")
-    _panel(ax[1], "b", "base angular-rate error", r"$\dot e_{\theta_b}$ (rad/s)")
-    _panel(ax[2], "c", r"base angular-acceleration error (numerical $d/dt$ of $\dot e$)",
-           r"$\ddot e_{\theta_b}$ (rad/s$^2$)")
-    _panel(ax[3], "d", "torque on the base centroid", r"$\tau_b$ (N m)")
-    for run in runs:
-        t, e = _ctrl(run, "e")
-        _, ed = _ctrl(run, "e_dot")
-        tu, tau = run.series(_COMMAND, "u.base_torque")
-        ax[0].plot(t, e[:, 0], color=run.color)
-        ax[1].plot(t, ed[:, 0], color=run.color)
-        ax[2].plot(t, _derivative(t, ed[:, 0]), color=run.color)
-        ax[3].plot(tu, tau, color=run.color)
-    return _finish(fig, axes, runs)
+def _emptiness(ax) -> str | None:
+    """Why panel ``ax`` has nothing to show (None: it has)."""
+    ys = []
+    for line in _data_lines(ax):
+        x = np.asarray(line.get_xdata(orig=False), dtype=float)
+        y = np.asarray(line.get_ydata(orig=False), dtype=float)
+        ok = np.isfinite(x) & np.isfinite(y)
+        if ok.any():
+            ys.append(y[ok])
+    for coll in ax.collections:
+        if len(coll.get_paths()) or len(coll.get_offsets()):
+            return None
+    if not ys:
+        return "no data"
+    peak = max(float(np.max(np.abs(y))) for y in ys)
+    if peak == 0.0:
+        return "zero throughout"
+    if ax.get_yscale() == "linear" and peak <= ZERO_ATOL:
+        return f"zero within {ZERO_ATOL:g} throughout (round-off {peak:.1g}, not plotted)"
+    return None
 
 
-def target_attitude(run: Run) -> tuple[np.ndarray, np.ndarray]:
-    """``(t_s, theta_t)``: the target's attitude in the orbital frame, rad.
+def prune_empty_panels(fig: Figure, notes: list[str]) -> int:
+    """Leave out the panels of ``fig`` with nothing to show (:func:`_emptiness`), each with a
+    note; returns the number of panels left.
 
-    The target's axes are those of arm a's link 3 and the joint angles are relative
-    (docs/model/dual-arm.md), so ``theta_t = base_theta + a1 + a2 + a3``.
+    A one-column grid closes up (the figure gets shorter); in a wider grid the cell stays, with
+    the note in it. The lowest panel left in each column gets the time axis labels.
     """
-    t, theta = run.series(_STATE, "q.base_theta")
-    for joint in ("a1", "a2", "a3"):
-        theta = theta + run.series(_STATE, f"q.{joint}")[1]
-    return t, theta
-
-
-@register_figure(_DA, "fig4_target.png")
-def fig4_target(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Target spin-rate error, spin rate and attitude (seed Fig. 4)."""
-    fig, axes = _figure(3, 1, "Motion of the grasped target (cf. seed Fig. 4)")
-    ax = axes[:, 0]
-    _panel(ax[0], "a", r"target spin-rate error $|\omega_t - 0|$ (desired: at rest)", r"$|\omega_t|$ (rad/s)")
-    _panel(ax[1], "b", "target absolute spin rate", r"$\omega_t$ (rad/s)")
-    _panel(ax[2], "c", r"target attitude $\theta_b + a_1 + a_2 + a_3$", r"$\theta_t$ (rad)")
-    ax[0].set_yscale("log")
-    for run in runs:
-        t, w = run.series(_MOMENTUM, "target_rate")
-        ax[0].plot(t, _positive(np.abs(w)), color=run.color)
-        ax[1].plot(t, w, color=run.color)
-        ax[2].plot(*target_attitude(run), color=run.color)
-    return _finish(fig, axes, runs)
-
-
-@register_figure(_DA, "fig5_momentum.png")
-def fig5_momentum(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Compound-system momentum and kinetic energy (seed Fig. 5)."""
-    fig, axes = _figure(3, 1, "Momentum of the compound system (cf. seed Fig. 5)")
-    ax = axes[:, 0]
-    _panel(ax[0], "a", "angular momentum about the system CoM, z", r"$L_z$ (kg m$^2$/s)")
-    _panel(ax[1], "b", "linear momentum magnitude (conserved: no force on the base)", r"$|P|$ (kg m/s)")
-    _panel(ax[2], "c", "kinetic energy", r"$T$ (J)")
-    for run in runs:
-        t, Lz = run.series(_MOMENTUM, "L_z")
-        _, P = run.series(_MOMENTUM, "P", 3)
-        _, ke = run.series(_MOMENTUM, "kinetic_energy")
-        ax[0].plot(t, Lz, color=run.color)
-        ax[1].plot(t, np.linalg.norm(P, axis=1), color=run.color)
-        ax[2].plot(t, ke, color=run.color)
-    return _finish(fig, axes, runs)
-
-
-def _arm_figure(runs: Sequence[Run], notes: list[str], arm: str, seed_fig: int) -> Figure:
-    """Tracking errors e, e_dot and joint torques of arm ``arm`` ('a' or 'b'): joints in rows."""
-    runs = _controlled(runs, notes)
-    role = "mission arm a (holds the target)" if arm == "a" else "auxiliary arm b"
-    fig, axes = _figure(3, 3, f"Tracking errors and joint torques of the {role} (cf. seed Fig. {seed_fig})",
-                        width_in=12.0)
-    letters = iter("abcdefghi")
-    for row, j in enumerate((1, 2, 3)):
-        i = _Q.index(f"{arm}{j}")
-        name = _Q_TEX[i]
-        _panel(axes[row, 0], next(letters), f"joint {arm}{j} angle error", rf"$e_{{{name}}}$ (rad)")
-        _panel(axes[row, 1], next(letters), f"joint {arm}{j} rate error", rf"$\dot e_{{{name}}}$ (rad/s)")
-        _panel(axes[row, 2], next(letters), f"joint {arm}{j} torque", rf"$\tau_{{{name}}}$ (N m)")
-        for run in runs:
-            t, e = _ctrl(run, "e")
-            _, ed = _ctrl(run, "e_dot")
-            tu, tau = run.series(_COMMAND, f"u.tau_{arm}{j}")
-            axes[row, 0].plot(t, e[:, i], color=run.color)
-            axes[row, 1].plot(t, ed[:, i], color=run.color)
-            axes[row, 2].plot(tu, tau, color=run.color)
-    return _finish(fig, axes, runs)
-
-
-@register_figure(_DA, "fig6_arm_a.png")
-def fig6_arm_a(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Arm a tracking errors and joint torques (seed Fig. 6)."""
-    return _arm_figure(runs, notes, "a", 6)
-
-
-@register_figure(_DA, "fig7_arm_b.png")
-def fig7_arm_b(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Arm b tracking errors and joint torques (seed Fig. 7)."""
-    return _arm_figure(runs, notes, "b", 7)
-
-
-def _per_coordinate(runs: Sequence[Run], key: str, title: str, ylabel: str, bands: bool) -> Figure:
-    """One panel per controlled coordinate of controller vector ``key``; ±eps bands if asked."""
-    fig, axes = _figure(4, 2, title, width_in=11.0)
-    axes[-1, -1].set_axis_off()
-    eps = {run.label: run.gain("eps") for run in runs} if bands else {}
-    eps = {k: v for k, v in eps.items() if v is not None and v.shape == (_N,)}
-    shared = len({tuple(v) for v in eps.values()}) == 1
-    extra = []
-    for i, ax in enumerate(axes.flat[:_N]):
-        _panel(ax, "abcdefg"[i], _Q[i], ylabel.format(_Q_TEX[i]))
-        peak = 0.0
-        for run in runs:
-            t, v = _ctrl(run, key)
-            ax.plot(t, v[:, i], color=run.color)
-            if len(t) and np.isfinite(v[:, i]).any():
-                peak = max(peak, float(np.nanmax(np.abs(v[:, i]))))
-        # One black band when all runs share eps, else one band per run in its colour.
-        colors = {"k": next(iter(eps.values()))} if shared else {r.color: eps[r.label] for r in runs if r.label in eps}
-        for color, band in colors.items():
-            for sign in (1, -1):
-                ax.axhline(sign * band[i], color=color, linestyle="--", linewidth=1)
-        widest = max((float(band[i]) for band in colors.values()), default=0.0)
-        if peak > 0 and widest > _BAND_ZOOM * peak:
-            # Far inside the band: a band-scaled axis would flatten s to a line; zoom on s
-            # and say where the band is.
-            ax.set_ylim(-1.2 * peak, 1.2 * peak)
-            ax.text(0.99, 0.95, rf"$\pm\varepsilon$ = {widest:g} rad/s, beyond this axis", transform=ax.transAxes,
-                    ha="right", va="top", fontsize="small")
-    if eps:
-        extra.append(_key("k" if shared else "grey", linestyle="--",
-                          label=r"$\pm\varepsilon_i$ (adaptive-law band)"))
-    # The last cell is empty: its neighbour above is the bottom of its column, so it gets the
-    # time ticks and label that sharex hid.
-    axes[-2, -1].xaxis.set_tick_params(labelbottom=True)
-    axes[-2, -1].set_xlabel("t (s)")
-    return _finish(fig, axes, runs, extra)
-
-
-@register_figure(_DA, "fig8_sliding.png")
-def fig8_sliding(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Sliding variables s_i with their ±eps_i bands (seed Fig. 8)."""
-    runs = _controlled(runs, notes, "s")
-    for run in runs:
-        if run.gain("eps") is None:
-            notes.append(f"{run.label}: no eps in its controller gains; no band drawn")
-    return _per_coordinate(runs, "s", r"Sliding variables $s_i = \dot e_i + K_{\lambda,i} e_i$ (cf. seed Fig. 8)",
-                           r"$s_{{{}}}$ (rad/s)", bands=True)
-
-
-@register_figure(_DA, "fig8b_gains.png")
-def fig8b_gains(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Adaptive switching gains k_i (with seed Fig. 8: they drive s_i back into the band)."""
-    runs = _controlled(runs, notes, "k")
-    return _per_coordinate(runs, "k", r"Adaptive switching gains $k_i$ (companion of seed Fig. 8)",
-                           r"$k_{{{}}}$ (rad/s$^2$)", bands=False)
-
-
-@register_figure(_DA, "fig9_cases.png", min_runs=2)
-def fig9_cases(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Angular momentum and worst normalised sliding variable of every run (seed Fig. 9)."""
-    fig, axes = _figure(2, 1, "Robustness: momentum reduction and sliding variables of every run (cf. seed Fig. 9)")
-    ax = axes[:, 0]
-    _panel(ax[0], "a", "compound-system angular momentum", r"$L_z$ (kg m$^2$/s)")
-    _panel(ax[1], "b", r"worst sliding variable relative to its band (< 1: inside every band)",
-           r"$\max_i |s_i| / \varepsilon_i$ (-)")
-    ax[1].set_yscale("log")
-    ax[1].axhline(1.0, color="k", linestyle="--", linewidth=1)
-    for run in runs:
-        t, Lz = run.series(_MOMENTUM, "L_z")
-        ax[0].plot(t, Lz, color=run.color)
-    # A run without eps (controller tde) is measured against the band of the others when they
-    # all share one, so that tde and tde_asmc compare on the seed's criterion.
-    known = [e for e in (r.gain("eps") for r in runs) if e is not None and e.shape == (_N,)]
-    common = known[0] if known and all(np.array_equal(e, known[0]) for e in known) else None
-    drawn = []
-    for run in runs:
-        if not (run.has(_CTRL) and "s" in run.log.messages[_CTRL][0][1]):
-            notes.append(f"{run.label}: no sliding variables logged (controller {run.meta.get('controller', '?')}); "
-                         "panel (b) leaves it out")
+    axes = [ax for ax in fig.axes if ax.get_subplotspec() is not None and ax.axison]
+    empty = [(ax, why) for ax in axes if (why := _emptiness(ax)) is not None]
+    if not empty:
+        return len(axes)
+    bottom_label = {}
+    for ax in axes:  # the time label of each column, from its bottom panel
+        ss = ax.get_subplotspec()
+        col = (id(ss.get_gridspec()), ss.colspan.start)
+        if ss.rowspan.stop == ss.get_gridspec().nrows and ax.get_xlabel():
+            bottom_label[col] = ax.get_xlabel()
+    for ax, why in empty:
+        notes.append(f"panel {ax.get_title(loc='left') or '?'} left out: {why}")
+    keep = [ax for ax in axes if all(ax is not e for e, _ in empty)]
+    grids = {id(ax.get_subplotspec().get_gridspec()): ax.get_subplotspec().get_gridspec() for ax in axes}
+    for gid, gs in grids.items():
+        members = [ax for ax in axes if id(ax.get_subplotspec().get_gridspec()) == gid]
+        gone = [ax for ax in members if all(ax is not k for k in keep)]
+        left = [ax for ax in members if any(ax is k for k in keep)]
+        if not gone:
             continue
-        eps = run.gain("eps")
-        if eps is None or eps.shape != (_N,):
-            if common is None:
-                notes.append(f"{run.label}: no eps and no common eps of the other runs; panel (b) leaves it out")
-                continue
-            eps = common
-            notes.append(f"{run.label}: no eps of its own; panel (b) uses the other runs' eps {eps.tolist()}")
-        t, s = _ctrl(run, "s")
-        ax[1].plot(t, _positive(np.max(np.abs(s) / eps, axis=1, initial=0.0)), color=run.color)
-        drawn.append(run)
-    if not drawn:
-        ax[1].text(0.5, 0.5, "no log has sliding variables", transform=ax[1].transAxes, ha="center")
-    edge = _key("k", linestyle="--", label=r"band edge $|s_i| = \varepsilon_i$")
-    return _finish(fig, axes, runs, [edge])
+        if gs.ncols == 1 and left:
+            from matplotlib.gridspec import GridSpec
+
+            for ax in gone:
+                ax.remove()
+            w, h = fig.get_size_inches()
+            st = _STYLE.get()
+            fig.set_size_inches(w, max(h - st.row_in * len(gone), st.header_in + st.row_in * 0.8))
+            new = GridSpec(len(left), 1, figure=fig)
+            for i, ax in enumerate(sorted(left, key=lambda a: a.get_subplotspec().rowspan.start)):
+                ax.set_subplotspec(new[i, 0])
+        else:
+            for ax, why in empty:
+                if any(ax is g for g in gone):
+                    title = ax.get_title(loc="left")
+                    ax.set_axis_off()
+                    ax.text(0.5, 0.5, f"{title}\nleft out: {why}", transform=ax.transAxes, ha="center",
+                            va="center", fontsize="small", color="0.4", wrap=True)
+    # The time axis on the lowest panel left of each column.
+    cols: dict = {}
+    for ax in keep:
+        ss = ax.get_subplotspec()
+        key = (id(ss.get_gridspec()), ss.colspan.start)
+        if key not in cols or ss.rowspan.start > cols[key].get_subplotspec().rowspan.start:
+            cols[key] = ax
+    for ax in cols.values():
+        ss = ax.get_subplotspec()
+        key = next((k for k in bottom_label if k[1] == ss.colspan.start), None)
+        ax.xaxis.set_tick_params(labelbottom=True)
+        if not ax.get_xlabel() and key is not None:
+            ax.set_xlabel(bottom_label[key])
+    return len(keep)
+
+
+_UNIT = re.compile(r"\(\s*[^()]+\)\s*$|\([^()]*\([^()]*\)[^()]*\)\s*$")
+
+
+def axes_without_units(fig: Figure) -> list[str]:
+    """The axis labels of ``fig`` that do not end with a unit in parentheses (``(m)``,
+    ``(rad/s)``, ``(-)`` for a pure number): ``"<panel title>: y"`` or ``": x"``. Every y axis
+    of a shown panel needs one, and every x axis whose tick labels are shown."""
+    fig.canvas.draw()
+    bad = []
+    for ax in fig.axes:
+        if not ax.axison:
+            continue
+        title = ax.get_title(loc="left") or ax.get_title() or "?"
+        if not _UNIT.search(ax.get_ylabel()):
+            bad.append(f"{title}: y {ax.get_ylabel()!r}")
+        ticks = [t for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
+        if ticks and not _UNIT.search(ax.get_xlabel()):
+            bad.append(f"{title}: x {ax.get_xlabel()!r}")
+    return bad
 
 
 # --------------------------------------------------------------------------- CLI
 def cmd_plot(args) -> int:
     runs = load_runs(args.logs, args.label)
-    report = plot_runs(runs, args.out)
+    report = plot_runs(runs, args.out, args.format, args.style)
     for path in report.written:
         print(path)
     for name, reason in report.skipped:
@@ -552,10 +600,13 @@ def cmd_plot(args) -> int:
 
 def add_cli(sub) -> None:
     """Register ``tsrsim plot`` on the CLI's subparsers."""
-    p = sub.add_parser("plot", help="PNG figures of one log, or of several logs overlaid")
+    p = sub.add_parser("plot", help="figures (PNG, SVG or PDF) of one log, or of several logs overlaid")
     p.add_argument("logs", nargs="+", metavar="FILE.mcap", help="run logs, all of one system")
     p.add_argument("--out", required=True, metavar="DIR", help="output directory (created if needed)")
     p.add_argument("--label", action="append", metavar="NAME",
                    help="legend name of a log, once per log in order (default: <scenario> / <controller>)")
+    p.add_argument("--format", choices=FORMATS, default="png",
+                   help="png (raster) or svg / pdf (vector); default png")
+    p.add_argument("--style", choices=tuple(STYLES), default="default",
+                   help="default (screen) or paper (two-column journal sizes and fonts)")
     p.set_defaults(fn=cmd_plot)
-

@@ -199,8 +199,14 @@ def summarize(path) -> dict:
         raise LogError(f"{path}: no 'tsrsim' metadata record; not a tsrsim log")
     system = meta.get("system")
     fn = _SYSTEM_METRICS.get(system)
-    if fn is None:
-        raise LogError(f"{path}: unknown system {system!r} in metadata")
+    if fn is None:  # a plug-in's system: its metrics, or the common keys only (metrics None)
+        from tsrsim import systems
+
+        try:
+            ref = systems.get(system).metrics
+        except systems.UnknownSystemError:
+            raise LogError(f"{path}: unknown system {system!r} in metadata") from None
+        fn = systems.load(ref) if ref else (lambda log: {})
     out = {"scenario": meta.get("scenario"), "system": system, "controller": meta.get("controller"),
            "truncated": None}
     out.update(fn(log))

@@ -35,8 +35,12 @@ class SystemPlugin:
       controllers: modules whose import registers the system's control laws.
       metrics: ``"module:callable"``; ``callable(log) -> dict`` the summary metrics of a log
         (None: the common metrics only).
-      figures: modules whose import registers the system's figures (``tsrsim plot``).
-      results: ``"module:callable"`` adding the system's ``tsrsim results <name>`` command, or None.
+      figures: modules whose import registers the system's figures (``tsrsim plot``,
+        :func:`tsrsim.analysis.plotting.register_figure`).
+      results: ``"module:attribute"`` of a sequence of
+        :class:`tsrsim.analysis.results.ResultSet`, each a ``tsrsim results <name>`` matrix, or None.
+      compare: ``tsrsim compare`` options of the system, ``(option, key, help)``: ``--option a,b``
+        compares the variants ``key=a`` and ``key=b`` (a shorthand of ``--vary key=a,b``).
     """
 
     name: str
@@ -47,6 +51,7 @@ class SystemPlugin:
     metrics: str | None = None
     figures: tuple[str, ...] = ()
     results: str | None = None
+    compare: tuple[tuple[str, str, str], ...] = ()
 
 
 class UnknownSystemError(KeyError):

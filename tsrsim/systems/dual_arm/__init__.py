@@ -13,5 +13,6 @@ PLUGIN = SystemPlugin(
     system="tsrsim.systems.dual_arm.system:DualArmSystem",
     controllers=("controllers.dual_arm.tde", "controllers.dual_arm.tde_asmc"),
     metrics="tsrsim.analysis.summary:dual_arm_metrics",
-    figures=("tsrsim.analysis.plotting",),
+    figures=("tsrsim.systems.dual_arm.figures",),
+    results="tsrsim.systems.dual_arm.results:RESULT_SETS",
 )

@@ -16,4 +16,6 @@ PLUGIN = SystemPlugin(
     controllers=("controllers.tsr.tc", "controllers.tsr.artc"),
     metrics="tsrsim.analysis.summary:tsr_metrics",
     figures=("tsrsim.systems.tsr.figures",),
+    results="tsrsim.systems.tsr.results:RESULT_SETS",
+    compare=(("contact", "tsr.contact.model", "comma-separated contact models (analytic,mujoco)"),),
 )

@@ -1,13 +1,13 @@
-r"""Figures of tethered-space-robot capture runs (system ``tsr``), equivalent to seed 000's Figs. 9.6-9.24.
+r"""Figures of tethered-space-robot capture runs (system ``tsr``), equivalent to the chapter's Figs. 9.6-9.24.
 
-Registered in :data:`tsrsim.analysis.plotting.FIGURES` when :mod:`tsrsim.analysis.plotting` is imported (its last
-line imports this module). Drawn from the log alone: ``/tsr/state``, ``/tsr/target``,
+Registered in :data:`tsrsim.analysis.plotting.FIGURES` when ``tsrsim plot`` meets a TSR log (the
+plug-in's ``figures``). Drawn from the log alone: ``/tsr/state``, ``/tsr/target``,
 ``/tsr/command``, ``/tsr/contact``, ``/controller/state`` (``xi_d, e, r, Q``; ARTC adds
 ``rho_hat, Theta_hat_norm``), the ``controller_gains`` metadata and the ``scenario.yaml``
 attachment (the plant's ``d_b``). Angles are drawn in degrees.
 
 =============================== ====================== ===============================================
-file                            seed figure            content
+file                            chapter figure         content
 =============================== ====================== ===============================================
 fig9_6_trajectory.png           9.6                    tether end A (and desired), gripper centroid,
                                                        handle axis in the orbital plane
@@ -36,8 +36,8 @@ from typing import TYPE_CHECKING, Sequence
 
 import numpy as np
 
-from tsrsim.analysis import plotting
-from tsrsim.analysis.plotting import Run, SkipFigure, _figure, _finish, _key, _panel, _positive, register_figure
+from tsrsim.analysis.plotting import (CONTROLLER_TOPIC, Run, SkipFigure, controlled_runs, finish, legend_key,
+                                      new_figure, panel, positive, register_figure)
 
 if TYPE_CHECKING:
     from matplotlib.figure import Figure
@@ -46,11 +46,11 @@ __all__ = ["PLACES", "desired_rates", "gripper_centroid", "tether_end"]
 
 _TSR = "tsr"
 _STATE, _TARGET, _COMMAND, _CONTACT = "/tsr/state", "/tsr/target", "/tsr/command", "/tsr/contact"
-_CTRL = "/controller/state"
+_CTRL = CONTROLLER_TOPIC
 _COORDS = ("l", "alpha", "psi")  # order of the controller's vectors
 #: the contact places (tsrsim.systems.tsr.contact.TSR_PLACES, docs/model/tsr.md): 6 finger links and the front plane
 PLACES = ("a0a1", "a1a2", "b0b1", "b1b2", "c0c1", "c1c2", "front_plane")
-#: the seed's convergence bands (section 9.3, docs/model/tsr.md; tsrsim.analysis.summary uses the same)
+#: the chapter's convergence bands (section 9.3, docs/model/tsr.md; tsrsim.analysis.summary uses the same)
 _BAND = {"l": 0.01, "alpha": 0.01, "psi": 0.01}  # m, deg, deg
 _DEG = np.degrees(1.0)
 _EXCURSION = 5.0  # a start-up peak larger than this times the later peak is left outside the axis
@@ -61,8 +61,7 @@ _DESIRED = "-."  # line style of desired values (dashed lines are bands)
 # --------------------------------------------------------------------------- data helpers
 def _controlled(runs: Sequence[Run], notes: list[str], need: str = "e") -> list[Run]:
     """The runs whose ``/controller/state`` has field ``need``; notes the others."""
-    return plotting._controlled(runs, notes, need,
-                                needs_what="rho_hat (controller artc)" if need == "rho_hat" else None)
+    return controlled_runs(runs, notes, need, needs_what="rho_hat (controller artc)" if need == "rho_hat" else None)
 
 
 def _ctrl(run: Run, key: str) -> tuple[np.ndarray, np.ndarray]:
@@ -123,7 +122,7 @@ def gripper_centroid(run: Run) -> np.ndarray | None:
 def desired_rates(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
     r"""``(t, xi_d')`` at the controller's steps: ``xi' + r - Lambda e`` (``r = e' + Lambda e``,
     ``e' = xi_d' - xi'``), with Lambda from the log's gains; None without ``r``, ``e`` or Lambda."""
-    if not (run.has(_CTRL) and {"e", "r"} <= set(run.log.messages[_CTRL][0][1])):
+    if not {"e", "r"} <= set(run.fields(_CTRL)):
         return None
     lam = run.gain("Lambda")
     if lam is None or lam.shape not in ((), (3,)):
@@ -201,14 +200,14 @@ def _no_offset(ax) -> None:
 # --------------------------------------------------------------------------- Fig. 9.6
 @register_figure(_TSR, "fig9_6_trajectory.png")
 def fig9_6_trajectory(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Tether end A (measured and desired), gripper centroid and handle in the orbital plane (seed Fig. 9.6)."""
+    """Tether end A (measured and desired), gripper centroid and handle in the orbital plane (the chapter's Fig. 9.6)."""
     from matplotlib.lines import Line2D
 
-    fig, axes = _xy_figure(3, "Trajectories in the orbital plane (cf. seed Fig. 9.6)")
+    fig, axes = _xy_figure(3, "Trajectories in the orbital plane (cf. the chapter's Fig. 9.6)")
     ax = axes[0]
-    _panel(ax[0], "a", r"tether end $A = l(\cos\alpha, \sin\alpha)$ and its desired path", "y (m)")
-    _panel(ax[1], "b", r"gripper centroid $r_b = A + R(\psi) d_b$", "y (m)")
-    _panel(ax[2], "c", "handle axis (capture component t1t2)", "y (m)")
+    panel(ax[0], "a", r"tether end $A = l(\cos\alpha, \sin\alpha)$ and its desired path", "y (m)")
+    panel(ax[1], "b", r"gripper centroid $r_b = A + R(\psi) d_b$", "y (m)")
+    panel(ax[2], "c", "handle axis (capture component t1t2)", "y (m)")
     desired = False
     for run in runs:
         t, xi = _xi(run)
@@ -216,7 +215,7 @@ def fig9_6_trajectory(runs: Sequence[Run], notes: list[str]) -> Figure:
             notes.append(f"{run.label}: no {_STATE}; panels (a), (b) leave it out")
         else:
             _path(ax[0], tether_end((t, xi)), run.color, "-")
-            if run.has(_CTRL) and "xi_d" in run.log.messages[_CTRL][0][1]:
+            if "xi_d" in run.fields(_CTRL):
                 tc, xi_d = _ctrl(run, "xi_d")
                 _path(ax[0], tether_end((tc, xi_d)), run.color, _DESIRED)
                 desired = True
@@ -239,27 +238,20 @@ def fig9_6_trajectory(runs: Sequence[Run], notes: list[str]) -> Figure:
         a.ticklabel_format(useOffset=False)
         a.set_aspect("equal", adjustable="datalim")
         a.tick_params(axis="x", labelrotation=30)
-    extra = [_key("k", "measured")]
+    extra = [legend_key("k", "measured")]
     if desired:
-        extra.append(_key("k", r"desired, from $\xi_d$", _DESIRED))
+        extra.append(legend_key("k", r"desired, from $\xi_d$", _DESIRED))
     extra += [Line2D([], [], color="k", marker="o", linestyle="none", label="start"),
               Line2D([], [], color="k", marker="s", linestyle="none", label="end")]
-    fig = _finish(fig, axes, runs, extra)
+    fig = finish(fig, axes, runs, extra)
     for a in ax:
         a.set_xlabel("x (m)")
     return fig
 
 
 def _xy_figure(ncols: int, title: str):
-    """As :func:`tsrsim.analysis.plotting._figure`, one row of x-y panels with their own axis ranges."""
-    from matplotlib.backends.backend_agg import FigureCanvasAgg
-    from matplotlib.figure import Figure
-
-    fig = Figure(figsize=(4.4 * ncols, 5.4), layout="constrained")
-    FigureCanvasAgg(fig)
-    axes = fig.subplots(1, ncols, squeeze=False)
-    fig.suptitle(title)
-    return fig, axes
+    """One row of x-y panels with their own axis ranges (:func:`tsrsim.analysis.plotting.new_figure`)."""
+    return new_figure(1, ncols, title, width_in=4.4 * ncols, height_in=5.4, sharex=False)
 
 
 def _path(ax, xy: np.ndarray, color: str, linestyle: str) -> None:
@@ -280,7 +272,7 @@ _COORD_TEXT = {
 
 
 def _coordinate_figure(runs: Sequence[Run], notes: list[str], coord: str) -> Figure:
-    """A coordinate with its desired value, its tracking error, and |error| against the seed's band."""
+    """A coordinate with its desired value, its tracking error, and |error| against the chapter's band."""
     left_out: list[str] = []
     try:
         controlled = _controlled(runs, left_out, "e")
@@ -292,12 +284,12 @@ def _coordinate_figure(runs: Sequence[Run], notes: list[str], coord: str) -> Fig
     tex, what, unit, (fa, fb) = _COORD_TEXT[coord]
     scale = 1.0 if coord == "l" else _DEG
     band = _BAND[coord]
-    fig, axes = _figure(3, 1, f"{what[0].upper() + what[1:]} ${tex}$ and its tracking error "
-                              f"(cf. seed Figs. {fa}, {fb})")
+    fig, axes = new_figure(3, 1, f"{what[0].upper() + what[1:]} ${tex}$ and its tracking error "
+                              f"(cf. the chapter's Figs. {fa}, {fb})")
     ax = axes[:, 0]
-    _panel(ax[0], "a", f"{what}: measured (solid), desired ${tex}_d$ (dash-dot)", f"${tex}$ ({unit})")
-    _panel(ax[1], "b", rf"tracking error $e_{{{tex}}} = {tex}_d - {tex}$", rf"$e_{{{tex}}}$ ({unit})")
-    _panel(ax[2], "c", "|tracking error| and the seed's convergence band", rf"$|e_{{{tex}}}|$ ({unit})")
+    panel(ax[0], "a", f"{what}: measured (solid), desired ${tex}_d$ (dash-dot)", f"${tex}$ ({unit})")
+    panel(ax[1], "b", rf"tracking error $e_{{{tex}}} = {tex}_d - {tex}$", rf"$e_{{{tex}}}$ ({unit})")
+    panel(ax[2], "c", "|tracking error| and the chapter's convergence band", rf"$|e_{{{tex}}}|$ ({unit})")
     _no_offset(ax[0])
     ax[2].set_yscale("log")
     for run in runs:
@@ -312,43 +304,43 @@ def _coordinate_figure(runs: Sequence[Run], notes: list[str], coord: str) -> Fig
         desired = np.unwrap(xi_d[:, i]) if coord == "psi" else xi_d[:, i]
         ax[0].plot(tc, scale * desired, color=run.color, linestyle=_DESIRED)
         ax[1].plot(tc, scale * e[:, i], color=run.color)
-        ax[2].plot(tc, _positive(scale * np.abs(e[:, i])), color=run.color)
+        ax[2].plot(tc, positive(scale * np.abs(e[:, i])), color=run.color)
     for sign in (1, -1):
         ax[1].axhline(sign * band, color="k", linestyle="--", linewidth=1)
     ax[2].axhline(band, color="k", linestyle="--", linewidth=1)
-    extra = [_key("grey", rf"desired ${tex}_d$ (a)", _DESIRED),
-             _key("k", rf"seed band $\pm${band:g} {unit} (b, c)", "--")]
-    return _finish(fig, axes, runs, extra)
+    extra = [legend_key("grey", rf"desired ${tex}_d$ (a)", _DESIRED),
+             legend_key("k", rf"the chapter's band $\pm${band:g} {unit} (b, c)", "--")]
+    return finish(fig, axes, runs, extra)
 
 
 @register_figure(_TSR, "fig9_7_8_attitude.png")
 def fig9_7_8_attitude(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Attitude psi of the TSR, desired psi_d and tracking error (seed Figs. 9.7, 9.8)."""
+    """Attitude psi of the TSR, desired psi_d and tracking error (the chapter's Figs. 9.7, 9.8)."""
     return _coordinate_figure(runs, notes, "psi")
 
 
 @register_figure(_TSR, "fig9_9_10_alpha.png")
 def fig9_9_10_alpha(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """In-plane tether angle alpha, alpha_d and tracking error (seed Figs. 9.9, 9.10)."""
+    """In-plane tether angle alpha, alpha_d and tracking error (the chapter's Figs. 9.9, 9.10)."""
     return _coordinate_figure(runs, notes, "alpha")
 
 
 @register_figure(_TSR, "fig9_11_12_length.png")
 def fig9_11_12_length(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Tether length l, l_d and tracking error (seed Figs. 9.11, 9.12)."""
+    """Tether length l, l_d and tracking error (the chapter's Figs. 9.11, 9.12)."""
     return _coordinate_figure(runs, notes, "l")
 
 
 # --------------------------------------------------------------------------- Figs. 9.13, 9.14
 @register_figure(_TSR, "fig9_13_rates.png")
 def fig9_13_rates(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Rates of attitude, in-plane angle and length, measured and desired (seed Fig. 9.13)."""
-    fig, axes = _figure(3, 1, r"Rates $\dot\psi$, $\dot\alpha$, $\dot l$: measured and desired "
-                              "(cf. seed Fig. 9.13)")
+    """Rates of attitude, in-plane angle and length, measured and desired (the chapter's Fig. 9.13)."""
+    fig, axes = new_figure(3, 1, r"Rates $\dot\psi$, $\dot\alpha$, $\dot l$: measured and desired "
+                              "(cf. the chapter's Fig. 9.13)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", "attitude rate", r"$\dot\psi$ (deg/s)")
-    _panel(ax[1], "b", "in-plane angular rate of the tether", r"$\dot\alpha$ (deg/s)")
-    _panel(ax[2], "c", "tether length rate", r"$\dot l$ (m/s)")
+    panel(ax[0], "a", "attitude rate", r"$\dot\psi$ (deg/s)")
+    panel(ax[1], "b", "in-plane angular rate of the tether", r"$\dot\alpha$ (deg/s)")
+    panel(ax[2], "c", "tether length rate", r"$\dot l$ (m/s)")
     rows = {2: ax[0], 1: ax[1], 0: ax[2]}
     drawn_desired = False
     for run in runs:
@@ -364,19 +356,19 @@ def fig9_13_rates(runs: Sequence[Run], notes: list[str]) -> Figure:
             if des is not None:
                 a.plot(des[0], scale * des[1][:, i], color=run.color, linestyle=_DESIRED)
                 drawn_desired = True
-    extra = [_key("k", r"desired $\dot\xi_d = \dot\xi + r - \Lambda e$", _DESIRED)] if drawn_desired else []
-    return _finish(fig, axes, runs, extra)
+    extra = [legend_key("k", r"desired $\dot\xi_d = \dot\xi + r - \Lambda e$", _DESIRED)] if drawn_desired else []
+    return finish(fig, axes, runs, extra)
 
 
 @register_figure(_TSR, "fig9_14_error_function.png")
 def fig9_14_error_function(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Error function r = e' + Lambda e, with ARTC's boundary layer +-epsilon (seed Fig. 9.14)."""
+    """Error function r = e' + Lambda e, with ARTC's boundary layer +-epsilon (the chapter's Fig. 9.14)."""
     runs = _controlled(runs, notes, "r")
-    fig, axes = _figure(3, 1, r"Error function $r = \dot e + \Lambda e$ (cf. seed Fig. 9.14)")
+    fig, axes = new_figure(3, 1, r"Error function $r = \dot e + \Lambda e$ (cf. the chapter's Fig. 9.14)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", r"attitude component", r"$r_\psi$ (deg/s)")
-    _panel(ax[1], "b", r"in-plane angle component", r"$r_\alpha$ (deg/s)")
-    _panel(ax[2], "c", r"length component", r"$r_l$ (m/s)")
+    panel(ax[0], "a", r"attitude component", r"$r_\psi$ (deg/s)")
+    panel(ax[1], "b", r"in-plane angle component", r"$r_\alpha$ (deg/s)")
+    panel(ax[2], "c", r"length component", r"$r_l$ (m/s)")
     rows = {2: ax[0], 1: ax[1], 0: ax[2]}
     eps = {}
     for run in runs:
@@ -394,31 +386,31 @@ def fig9_14_error_function(runs: Sequence[Run], notes: list[str]) -> Figure:
                 a.axhline(sign * band[i] * (1.0 if i == 0 else _DEG), color=color, linestyle="--", linewidth=1)
     extra = []
     if eps:
-        extra.append(_key("k" if shared else "grey", r"$\pm\epsilon$ (boundary layer of ARTC's sat$(r/\epsilon)$)",
+        extra.append(legend_key("k" if shared else "grey", r"$\pm\epsilon$ (boundary layer of ARTC's sat$(r/\epsilon)$)",
                           "--"))
-    return _finish(fig, axes, runs, extra)
+    return finish(fig, axes, runs, extra)
 
 
 @register_figure(_TSR, "fig9_14b_adaptation.png")
 def fig9_14b_adaptation(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """ARTC's uncertainty estimate rho_hat and weight norm |Theta_hat|_F (companion of seed Fig. 9.14)."""
+    """ARTC's uncertainty estimate rho_hat and weight norm |Theta_hat|_F (companion of the chapter's Fig. 9.14)."""
     runs = _controlled(runs, notes, "rho_hat")
-    fig, axes = _figure(4, 1, r"ARTC adaptation: RBF estimate $\hat\rho = \hat\Theta^T\Phi$ and "
-                              r"$\|\hat\Theta\|_F$ (companion of seed Fig. 9.14)")
+    fig, axes = new_figure(4, 1, r"ARTC adaptation: RBF estimate $\hat\rho = \hat\Theta^T\Phi$ and "
+                              r"$\|\hat\Theta\|_F$ (companion of the chapter's Fig. 9.14)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", r"estimate, $Q_\psi$ entry", r"$\hat\rho_\psi$ (N m)")
-    _panel(ax[1], "b", r"estimate, $Q_\alpha / l$ entry", r"$\hat\rho_\alpha$ (N)")
-    _panel(ax[2], "c", r"estimate, $Q_l$ entry", r"$\hat\rho_l$ (N)")
-    _panel(ax[3], "d", "norm of the RBF weights", r"$\|\hat\Theta\|_F$ (-)")
+    panel(ax[0], "a", r"estimate, $Q_\psi$ entry", r"$\hat\rho_\psi$ (N m)")
+    panel(ax[1], "b", r"estimate, $Q_\alpha / l$ entry", r"$\hat\rho_\alpha$ (N)")
+    panel(ax[2], "c", r"estimate, $Q_l$ entry", r"$\hat\rho_l$ (N)")
+    panel(ax[3], "d", "norm of the RBF weights", r"$\|\hat\Theta\|_F$ (-)")
     for run in runs:
         tc, rho = _ctrl(run, "rho_hat")
         for a, i in zip(ax[:3], (2, 1, 0)):
             a.plot(tc, rho[:, i], color=run.color)
-        if "Theta_hat_norm" in run.log.messages[_CTRL][0][1]:
+        if "Theta_hat_norm" in run.fields(_CTRL):
             ax[3].plot(*run.series(_CTRL, "Theta_hat_norm"), color=run.color)
         else:
             notes.append(f"{run.label}: no Theta_hat_norm on {_CTRL}; panel (d) leaves it out")
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 # --------------------------------------------------------------------------- Figs. 9.15-9.20
@@ -433,8 +425,8 @@ _PLACE_SEED = {"a": "9.15", "b": "9.16", "c": "9.17", "f": "9.18"}
 
 @register_figure(_TSR, "fig9_15_18_impact_forces.png")
 def fig9_15_18_impact_forces(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Impact force magnitude on every contact place, and how many places touch (seed Figs. 9.15-9.18)."""
-    fig, axes = _figure(4, 2, "Impact forces per contact place, |F| in the orbital plane (cf. seed Figs. 9.15-9.18)",
+    """Impact force magnitude on every contact place, and how many places touch (the chapter's Figs. 9.15-9.18)."""
+    fig, axes = new_figure(4, 2, "Impact forces per contact place, |F| in the orbital plane (cf. the chapter's Figs. 9.15-9.18)",
                         width_in=12.0)
     cells = list(axes.flat)
     places = {run.label: _places(run, notes) for run in runs}
@@ -442,7 +434,7 @@ def fig9_15_18_impact_forces(runs: Sequence[Run], notes: list[str]) -> Figure:
         raise SkipFigure(f"no log has {_CONTACT}")
     for k, place in enumerate(PLACES):
         a = cells[k]
-        _panel(a, "abcdefg"[k], f"{_PLACE_TEXT[place]} (seed Fig. {_PLACE_SEED[place[0]]})", r"$|F|$ (N)")
+        panel(a, "abcdefg"[k], f"{_PLACE_TEXT[place]} (the chapter's Fig. {_PLACE_SEED[place[0]]})", r"$|F|$ (N)")
         curves = []
         for run in runs:
             if place in places[run.label]:
@@ -451,7 +443,7 @@ def fig9_15_18_impact_forces(runs: Sequence[Run], notes: list[str]) -> Figure:
                 a.plot(*curves[-1], color=run.color)
         _zoom_past_startup(a, curves, "N", nonnegative=True)
     a = cells[-1]
-    _panel(a, "h", "number of places in contact", "places (-)")
+    panel(a, "h", "number of places in contact", "places (-)")
     for run in runs:
         if places[run.label] and "active" in run.log.messages[_CONTACT][0][1]:
             act = [run.series(_CONTACT, f"active.{p}")[1] for p in places[run.label]
@@ -460,7 +452,7 @@ def fig9_15_18_impact_forces(runs: Sequence[Run], notes: list[str]) -> Figure:
                 t = run.series(_CONTACT, "t")[0]
                 a.step(t, np.sum(np.stack(act, axis=1), axis=1), where="post", color=run.color)
     a.yaxis.get_major_locator().set_params(integer=True)
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 def _total_wrench(run: Run, places: list[str]) -> tuple[np.ndarray, np.ndarray]:
@@ -474,14 +466,14 @@ def _total_wrench(run: Run, places: list[str]) -> tuple[np.ndarray, np.ndarray]:
 
 @register_figure(_TSR, "fig9_19_20_overall_contact.png")
 def fig9_19_20_overall_contact(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Overall contact force and torque between gripper and target, summed over the places (seed Figs. 9.19, 9.20)."""
-    fig, axes = _figure(3, 1, "Overall contact force and torque of the gripper on the target "
-                              "(cf. seed Figs. 9.19, 9.20)")
+    """Overall contact force and torque between gripper and target, summed over the places (the chapter's Figs. 9.19, 9.20)."""
+    fig, axes = new_figure(3, 1, "Overall contact force and torque of the gripper on the target "
+                              "(cf. the chapter's Figs. 9.19, 9.20)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", "sum over the 7 places, along orbital x (Fig. 9.19); on the gripper: the opposite",
+    panel(ax[0], "a", "sum over the 7 places, along orbital x (Fig. 9.19); on the gripper: the opposite",
            r"$F_x$ (N)")
-    _panel(ax[1], "b", "force along orbital y (Fig. 9.19)", r"$F_y$ (N)")
-    _panel(ax[2], "c", "torque about z at the capture-area centre (Fig. 9.20)", r"$M_z$ (N m)")
+    panel(ax[1], "b", "force along orbital y (Fig. 9.19)", r"$F_y$ (N)")
+    panel(ax[2], "c", "torque about z at the capture-area centre (Fig. 9.20)", r"$M_z$ (N m)")
     curves = [[], [], []]
     for run in runs:
         places = _places(run, notes)
@@ -495,25 +487,25 @@ def fig9_19_20_overall_contact(runs: Sequence[Run], notes: list[str]) -> Figure:
         raise SkipFigure(f"no log has {_CONTACT}")
     for a, c, unit in zip(ax, curves, ("N", "N", "N m")):
         _zoom_past_startup(a, c, unit)
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 # --------------------------------------------------------------------------- Fig. 9.21
 @register_figure(_TSR, "fig9_21_control_inputs.png")
 def fig9_21_control_inputs(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Reel tension, thrust and torque commanded (after the limits) (seed Fig. 9.21)."""
+    """Reel tension, thrust and torque commanded (after the limits) (the chapter's Fig. 9.21)."""
     runs_cmd = [r for r in runs if r.has(_COMMAND)]
     for run in runs:
         if run not in runs_cmd:
             notes.append(f"{run.label}: no {_COMMAND}; not drawn")
     if not runs_cmd:
         raise SkipFigure(f"no log has {_COMMAND}")
-    fig, axes = _figure(4, 1, "Control inputs of the TSR, as applied (cf. seed Fig. 9.21)")
+    fig, axes = new_figure(4, 1, "Control inputs of the TSR, as applied (cf. the chapter's Fig. 9.21)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", "reel tension (pulls A toward the platform)", r"$T$ (N)")
-    _panel(ax[1], "b", "thrust at the gripper centroid, orbital x", r"$F_{O,x}$ (N)")
-    _panel(ax[2], "c", "thrust at the gripper centroid, orbital y", r"$F_{O,y}$ (N)")
-    _panel(ax[3], "d", "torque about z", r"$\tau_z$ (N m)")
+    panel(ax[0], "a", "reel tension (pulls A toward the platform)", r"$T$ (N)")
+    panel(ax[1], "b", "thrust at the gripper centroid, orbital x", r"$F_{O,x}$ (N)")
+    panel(ax[2], "c", "thrust at the gripper centroid, orbital y", r"$F_{O,y}$ (N)")
+    panel(ax[3], "d", "torque about z", r"$\tau_z$ (N m)")
     curves = [[], [], [], []]
     for run in runs_cmd:
         t, T = run.series(_COMMAND, "T")
@@ -524,19 +516,19 @@ def fig9_21_control_inputs(runs: Sequence[Run], notes: list[str]) -> Figure:
             curves[j].append((t, y))
     for a, c, unit in zip(ax, curves, ("N", "N", "N", "N m")):
         _zoom_past_startup(a, c, unit)
-    return _finish(fig, axes, runs_cmd)
+    return finish(fig, axes, runs_cmd)
 
 
 @register_figure(_TSR, "fig9_21b_generalized_force.png")
 def fig9_21b_generalized_force(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """The controllers' generalized force Q (seed form) before allocation (companion of seed Fig. 9.21)."""
+    """The controllers' generalized force Q (the chapter's form) before allocation (companion of the chapter's Fig. 9.21)."""
     runs = _controlled(runs, notes, "Q")
-    fig, axes = _figure(3, 1, r"Generalized force $Q = (Q_l, Q_\alpha / l, Q_\psi)$ commanded by the law "
-                              "(companion of seed Fig. 9.21)")
+    fig, axes = new_figure(3, 1, r"Generalized force $Q = (Q_l, Q_\alpha / l, Q_\psi)$ commanded by the law "
+                              "(companion of the chapter's Fig. 9.21)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", "attitude entry", r"$Q_\psi$ (N m)")
-    _panel(ax[1], "b", "in-plane angle entry, divided by l", r"$Q_\alpha / l$ (N)")
-    _panel(ax[2], "c", "length entry", r"$Q_l$ (N)")
+    panel(ax[0], "a", "attitude entry", r"$Q_\psi$ (N m)")
+    panel(ax[1], "b", "in-plane angle entry, divided by l", r"$Q_\alpha / l$ (N)")
+    panel(ax[2], "c", "length entry", r"$Q_l$ (N)")
     curves = [[], [], []]
     for run in runs:
         tc, Q = _ctrl(run, "Q")
@@ -545,7 +537,7 @@ def fig9_21b_generalized_force(runs: Sequence[Run], notes: list[str]) -> Figure:
             curves[j].append((tc, Q[:, i]))
     for a, c, unit in zip(ax, curves, ("N m", "N", "N")):
         _zoom_past_startup(a, c, unit)
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 # --------------------------------------------------------------------------- Figs. 9.22-9.24
@@ -561,12 +553,12 @@ def _target_runs(runs: Sequence[Run], notes: list[str]) -> list[Run]:
 
 @register_figure(_TSR, "fig9_22_target_mrp.png")
 def fig9_22_target_mrp(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Target attitude as modified Rodrigues parameters (seed Fig. 9.22)."""
+    """Target attitude as modified Rodrigues parameters (the chapter's Fig. 9.22)."""
     runs = _target_runs(runs, notes)
-    fig, axes = _figure(3, 1, r"Target attitude $\sigma$ (MRP, orbital frame) during capture (cf. seed Fig. 9.22)")
+    fig, axes = new_figure(3, 1, r"Target attitude $\sigma$ (MRP, orbital frame) during capture (cf. the chapter's Fig. 9.22)")
     ax = axes[:, 0]
     for j, name in enumerate("123"):
-        _panel(ax[j], "abc"[j], f"MRP component {name}" + (" (planar spin: about z)" if j == 2 else ""),
+        panel(ax[j], "abc"[j], f"MRP component {name}" + (" (planar spin: about z)" if j == 2 else ""),
                rf"$\sigma_{name}$ (-)")
     for run in runs:
         t, s = run.series(_TARGET, "sigma", 3)
@@ -574,34 +566,34 @@ def fig9_22_target_mrp(runs: Sequence[Run], notes: list[str]) -> Figure:
             ax[j].plot(t, s[:, j], color=run.color)
     for a in ax:
         _min_span(a, 1e-3)  # sigma = tan(angle / 4) e: 1e-3 is 0.23 deg
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 @register_figure(_TSR, "fig9_23_target_yaw.png")
 def fig9_23_target_yaw(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Target yaw (the Euler angle of a planar spin) and spin rate (seed Fig. 9.23)."""
+    """Target yaw (the Euler angle of a planar spin) and spin rate (the chapter's Fig. 9.23)."""
     runs = _target_runs(runs, notes)
-    fig, axes = _figure(2, 1, r"Target Euler angle (yaw $\psi_t$) and spin rate during capture (cf. seed Fig. 9.23)")
+    fig, axes = new_figure(2, 1, r"Target Euler angle (yaw $\psi_t$) and spin rate during capture (cf. the chapter's Fig. 9.23)")
     ax = axes[:, 0]
-    _panel(ax[0], "a", r"target yaw $\psi_t$ about z (for a planar spin the Euler angle; unwrapped)",
+    panel(ax[0], "a", r"target yaw $\psi_t$ about z (for a planar spin the Euler angle; unwrapped)",
            r"$\psi_t$ (deg)")
-    _panel(ax[1], "b", "target spin rate about z", r"$\omega_{t,z}$ (deg/s)")
+    panel(ax[1], "b", "target spin rate about z", r"$\omega_{t,z}$ (deg/s)")
     for run in runs:
         t, yaw = run.series(_TARGET, "psi_t")
         _, w = run.series(_TARGET, "omega_z")
         ax[0].plot(t, _DEG * yaw, color=run.color)
         ax[1].plot(t, _DEG * w, color=run.color)
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
 
 
 @register_figure(_TSR, "fig9_24_target_position.png")
 def fig9_24_target_position(runs: Sequence[Run], notes: list[str]) -> Figure:
-    """Change of the target's centroid position from its initial value (seed Fig. 9.24)."""
+    """Change of the target's centroid position from its initial value (the chapter's Fig. 9.24)."""
     runs = _target_runs(runs, notes)
-    fig, axes = _figure(3, 1, "Position change of the target centroid, orbital frame (cf. seed Fig. 9.24)")
+    fig, axes = new_figure(3, 1, "Position change of the target centroid, orbital frame (cf. the chapter's Fig. 9.24)")
     ax = axes[:, 0]
     for j, name in enumerate("xyz"):
-        _panel(ax[j], "abc"[j], f"along orbital {name}", rf"$\Delta {name}_t$ (m)")
+        panel(ax[j], "abc"[j], f"along orbital {name}", rf"$\Delta {name}_t$ (m)")
     for run in runs:
         t, r = run.series(_TARGET, "r_O", 3)
         if len(t):
@@ -609,4 +601,4 @@ def fig9_24_target_position(runs: Sequence[Run], notes: list[str]) -> Figure:
                 ax[j].plot(t, r[:, j] - r[0, j], color=run.color)
     for a in ax:
         _min_span(a, 1e-3)
-    return _finish(fig, axes, runs)
+    return finish(fig, axes, runs)
