@@ -119,7 +119,7 @@ def test_a_second_system_plugs_in_with_register_figure(tmp_path, monkeypatch):
     monkeypatch.setattr(plotting, "FIGURES", {})
     from matplotlib.figure import Figure
 
-    @register_figure("tsr", "fig_x.png")
+    @register_figure("fake", "fig_x.png")
     def fig_x(runs, notes):
         fig = Figure(figsize=(4, 4))
         ax = fig.subplots()
@@ -129,8 +129,8 @@ def test_a_second_system_plugs_in_with_register_figure(tmp_path, monkeypatch):
         return fig
 
     with pytest.raises(ValueError, match="already has a figure"):
-        register_figure("tsr", "fig_x.png")(fig_x)
-    report = plot_runs(load_runs([_fake_log(tmp_path / "tsr.mcap", "tsr")]), tmp_path)
+        register_figure("fake", "fig_x.png")(fig_x)
+    report = plot_runs(load_runs([_fake_log(tmp_path / "fake.mcap", "fake")]), tmp_path)
     assert [p.name for p in report.written] == ["fig_x.png"]
     assert report.notes == ["fig_x.png: drawn"]
     _assert_png(report.written[0])
@@ -176,3 +176,139 @@ def test_cli_missing_log_is_one_line_exit_2(tmp_path):
     assert proc.stderr.count("\n") == 1 and "no such log file" in proc.stderr, proc.stderr
     assert "Traceback" not in proc.stderr
     assert not (tmp_path / "figs").exists()
+
+
+# --------------------------------------------------------------------------- formats and styles (issue 15)
+def test_linear_momentum_zero_to_round_off_is_left_out_with_a_note(logs):
+    """|P| is conserved at 0 (the base velocity zeroes it): its 1e-12 noise is not plotted."""
+    runs = load_runs([logs["asmc"]])
+    spec = next(s for s in plotting.FIGURES["dual_arm"] if s.filename == "fig5_momentum.png")
+    notes = []
+    fig = plotting.draw_figure(spec, runs, notes)
+    assert len(notes) == 1 and notes[0].startswith("panel (b) linear momentum magnitude") and "zero within 1e-09" in notes[0]
+    titles = [ax.get_title(loc="left") for ax in fig.axes]
+    assert [t[:3] for t in titles] == ["(a)", "(c)"]
+    assert fig.axes[-1].get_xlabel() == "t (s)"  # the new bottom panel has the time axis
+    assert fig.get_size_inches()[1] == pytest.approx(0.9 + 2 * 2.0)  # one row shorter
+
+
+def _synthetic(tmp_path, panels):
+    """A figure of the fake system from ``panels``: (ylabel, y values, log y axis) per row."""
+    from tsrsim.analysis.plotting import finish, new_figure, panel
+
+    def fig_fn(runs, notes):
+        fig, axes = new_figure(len(panels), 1, "synthetic")
+        for i, (label, y, log) in enumerate(panels):
+            panel(axes[i, 0], "abcd"[i], f"row {i}", label)
+            if log:
+                axes[i, 0].set_yscale("log")
+            axes[i, 0].plot(np.arange(len(y)), y)
+            axes[i, 0].axhline(1.0, linestyle="--")  # a reference line is not data
+        return finish(fig, axes, runs)
+
+    return fig_fn
+
+
+def test_empty_and_zero_panels_are_left_out_and_an_empty_figure_skipped(tmp_path, monkeypatch):
+    monkeypatch.setattr(plotting, "FIGURES", {})
+    n = 50
+    rng = np.random.default_rng(0)
+    register_figure("fake", "mixed")(_synthetic(tmp_path, [
+        ("noise (N)", 1e-11 * rng.standard_normal(n), False),   # round-off: left out
+        ("nothing (m)", np.full(n, np.nan), False),              # no finite data: left out
+        ("signal (m)", np.sin(np.arange(n) / 5), False),         # kept
+        ("small (rad)", 1e-12 * (1 + np.arange(n)), True),        # tiny but a signal on a log axis: kept
+    ]))
+    register_figure("fake", "all_zero")(_synthetic(tmp_path, [("zero (N)", np.zeros(n), False)]))
+    report = plot_runs(load_runs([_fake_log(tmp_path / "f.mcap", "fake")]), tmp_path / "out")
+    assert [p.name for p in report.written] == ["mixed.png"]
+    assert report.skipped == [("all_zero.png", "nothing to show: every panel is empty or zero within 1e-09 "
+                                                "(see the notes)")]
+    assert report.notes[0].startswith("mixed.png: panel (a) row 0 left out: zero within 1e-09 throughout (round-off")
+    assert report.notes[1] == "mixed.png: panel (b) row 1 left out: no data"
+    assert report.notes[2] == "all_zero.png: panel (a) row 0 left out: zero throughout"
+    assert len(report.notes) == 3
+    _assert_png(report.written[0])
+
+
+def test_a_wide_grid_keeps_the_cell_with_the_note(tmp_path):
+    from tsrsim.analysis.plotting import finish, new_figure, panel
+
+    fig, axes = new_figure(2, 2, "grid")
+    for i, ax in enumerate(axes.flat):
+        panel(ax, "abcd"[i], f"cell {i}", "v (m/s)")
+        ax.plot([0, 1], [0, 0] if i == 3 else [0, i + 1])
+    finish(fig, axes, [])
+    notes = []
+    assert plotting.prune_empty_panels(fig, notes) == 3
+    assert notes == ["panel (d) cell 3 left out: zero throughout"]
+    assert not axes[1, 1].axison and "left out: zero throughout" in axes[1, 1].texts[0].get_text()
+    assert axes[0, 1].get_xlabel() == "t (s)"  # the lowest panel left in its column has the time axis
+
+
+def test_every_axis_of_every_figure_has_its_unit(logs):
+    runs = load_runs([logs["asmc"], logs["none"]])
+    for spec in plotting.FIGURES["dual_arm"]:
+        fig = plotting.draw_figure(spec, runs, [])
+        assert plotting.axes_without_units(fig) == [], spec.filename
+    # and the check finds an axis without one
+    from tsrsim.analysis.plotting import new_figure
+
+    fig, axes = new_figure(1, 1, "x")
+    axes[0, 0].plot([0, 1], [0, 1])
+    axes[0, 0].set_ylabel("speed")
+    axes[0, 0].set_xlabel("t (s)")
+    assert plotting.axes_without_units(fig) == ["?: y 'speed'"]
+
+
+def test_svg_and_pdf_are_vector(logs, tmp_path):
+    for fmt in ("svg", "pdf"):
+        written = plot_logs([logs["none"]], tmp_path / fmt, fmt=fmt)
+        assert [p.name for p in written] == [f"fig4_target.{fmt}", f"fig5_momentum.{fmt}"]
+        for p in written:
+            data = p.read_bytes()
+            if fmt == "svg":
+                assert b"<svg" in data[:1000] and b"<path" in data and b"<image" not in data
+            else:
+                assert data.startswith(b"%PDF") and b"/Subtype /Image" not in data
+    # One log, the same file twice: no creation date inside.
+    again = plot_logs([logs["none"]], tmp_path / "again", fmt="pdf")
+    assert again[0].read_bytes() == (tmp_path / "pdf" / "fig4_target.pdf").read_bytes()
+
+
+def test_paper_style_sizes_and_fonts(logs, tmp_path):
+    runs = load_runs([logs["asmc"]])
+    by = {s.filename: s for s in plotting.FIGURES["dual_arm"]}
+    fig = plotting.draw_figure(by["fig4_target.png"], runs, [], style="paper")
+    assert tuple(fig.get_size_inches()) == pytest.approx((3.5, 0.45 + 3 * 1.25))  # one column
+    assert fig._suptitle is None  # the caption says it
+    fig.canvas.draw()
+    ax = fig.axes[0]
+    assert ax.yaxis.label.get_fontsize() == 8 and ax.get_yticklabels()[0].get_fontsize() == 7
+    assert ax.yaxis.label.get_fontfamily() == ["serif"]
+    wide = plotting.draw_figure(by["fig6_arm_a.png"], runs, [], style="paper")
+    assert wide.get_size_inches()[0] == pytest.approx(7.16)  # a 3-column grid: the text width
+    report = plot_runs(runs, tmp_path, style="paper")
+    img = imread(tmp_path / "fig4_target.png")
+    assert img.shape[1] == 1050  # 3.5 in at 300 dpi
+    assert imread(tmp_path / "fig6_arm_a.png").shape[1] == 2148  # 7.16 in
+    assert len(report.written) == len(SINGLE)
+
+
+def test_register_figure_names(monkeypatch):
+    monkeypatch.setattr(plotting, "FIGURES", {})
+    register_figure("fake", "fig_a")(lambda runs, notes: None)
+    register_figure("fake", "fig_b.png")(lambda runs, notes: None)
+    assert [s.file("pdf") for s in plotting.FIGURES["fake"]] == ["fig_a.pdf", "fig_b.pdf"]
+    with pytest.raises(ValueError, match="expected a file stem"):
+        register_figure("fake", "fig_c.svg")
+    with pytest.raises(ValueError, match="already has a figure"):
+        register_figure("fake", "fig_a.png")(lambda runs, notes: None)
+
+
+def test_cli_format_and_style(logs, tmp_path):
+    proc = _cli(logs["none"], "--out", tmp_path, "--format", "pdf", "--style", "paper")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.splitlines()[:2] == [str(tmp_path / "fig4_target.pdf"), str(tmp_path / "fig5_momentum.pdf")]
+    bad = _cli(logs["none"], "--out", tmp_path, "--format", "jpg")
+    assert bad.returncode == 2 and "invalid choice: 'jpg'" in bad.stderr and "Traceback" not in bad.stderr

@@ -20,6 +20,21 @@ ALL = [
 CONTROLLER = ["fig9_7_8_attitude.png", "fig9_9_10_alpha.png", "fig9_11_12_length.png",
               "fig9_14_error_function.png", "fig9_14b_adaptation.png", "fig9_21b_generalized_force.png"]
 NONE = ["duration_s=1.0", "controller.name=none", "controller.params={}"]
+#: no contact in the first second: every panel of these is zero, so they are skipped
+CONTACT = ["fig9_15_18_impact_forces.png", "fig9_19_20_overall_contact.png"]
+DRAWN = [f for f in ALL if f not in CONTACT]
+#: planar run: sigma_1, sigma_2, Delta x_t (round-off) and Delta z_t are zero, left out with a note
+ZERO_PANELS = {"fig9_22_target_mrp.png": ["(a)", "(b)"], "fig9_24_target_position.png": ["(a)", "(c)"]}
+
+
+def _panel_notes(report) -> dict:
+    """figure -> the letters of the panels left out, from the report's notes."""
+    out: dict = {}
+    for n in report.notes:
+        name, _, rest = n.partition(": ")
+        if rest.startswith("panel (") and " left out: " in rest:
+            out.setdefault(name, []).append(rest[len("panel "):len("panel (a)")])
+    return out
 
 
 def _run(path: Path, scenario: str, overrides: list[str]) -> Path:
@@ -50,15 +65,20 @@ def _assert_png(path: Path) -> None:
     assert float(np.std(img[..., :3])) > 0.02, f"{path} looks blank"
 
 
-def test_the_figures_are_registered_by_importing_plotting():
+def test_the_figures_are_registered_by_importing_the_plugins_figures_module():
     assert [s.filename for s in plotting.FIGURES["tsr"]] == ALL
     assert all(s.min_runs == 1 for s in plotting.FIGURES["tsr"])
 
 
 def test_one_artc_log_writes_every_figure(logs, tmp_path):
     report = plot_runs(load_runs([logs["artc"]]), tmp_path / "out")
-    assert [p.name for p in report.written] == ALL
-    assert report.skipped == [] and report.notes == []
+    assert [p.name for p in report.written] == DRAWN
+    assert [name for name, _ in report.skipped] == CONTACT
+    assert all(why.startswith("nothing to show: every panel is empty or zero") for _, why in report.skipped)
+    left_out = _panel_notes(report)
+    assert {k: v for k, v in left_out.items() if k not in CONTACT} == ZERO_PANELS
+    assert left_out["fig9_15_18_impact_forces.png"] == [f"({c})" for c in "abcdefgh"]
+    assert all(" left out: " in n for n in report.notes)  # nothing else to say of a full ARTC log
     for p in report.written:
         _assert_png(p)
 
@@ -66,21 +86,21 @@ def test_one_artc_log_writes_every_figure(logs, tmp_path):
 def test_two_logs_overlay_and_the_none_run_is_noted(logs, tmp_path):
     runs = load_runs([logs["artc"], logs["none"]], labels=["ARTC", "free"])
     report = plot_runs(runs, tmp_path)
-    assert [p.name for p in report.written] == ALL
-    assert report.skipped == []
+    assert [p.name for p in report.written] == DRAWN
+    assert [name for name, _ in report.skipped] == CONTACT
     for p in report.written:
         _assert_png(p)
     noted = {n.split(":")[0] for n in report.notes if "free: no /controller/state (controller none)" in n}
     # Left out of every controller figure, and its desired values of the trajectory and rates.
     assert noted == set(CONTROLLER) | {"fig9_6_trajectory.png", "fig9_13_rates.png"}
-    assert not any("ARTC" in n for n in report.notes)
+    assert not any("ARTC" in n and "left out" not in n for n in report.notes)
 
 
 def test_controller_none_skips_the_controller_figures(logs, tmp_path):
     report = plot_runs(load_runs([logs["none"]]), tmp_path)
-    assert [p.name for p in report.written] == [f for f in ALL if f not in CONTROLLER]
+    assert [p.name for p in report.written] == [f for f in DRAWN if f not in CONTROLLER]
     skipped = dict(report.skipped)
-    assert sorted(skipped) == sorted(CONTROLLER)
+    assert sorted(skipped) == sorted(CONTROLLER + CONTACT)
     assert skipped["fig9_7_8_attitude.png"] == "no log has /controller/state (controller none)"
     assert skipped["fig9_14b_adaptation.png"] == "no log has rho_hat (controller artc)"
     assert "fig9_13_rates.png: vbar_capture / none: no /controller/state (controller none); measured rates only" \
@@ -132,3 +152,24 @@ def test_a_start_up_spike_is_left_outside_the_axis():
     calm.plot(t, np.sin(t))
     plotting_tsr._zoom_past_startup(calm, [(t, np.sin(t))], "N")
     assert not calm.texts
+
+
+def test_every_axis_of_every_figure_has_its_unit(logs):
+    runs = load_runs([logs["artc"], logs["none"]])
+    for spec in plotting.FIGURES["tsr"]:
+        try:
+            fig = plotting.draw_figure(spec, runs, [])
+        except plotting.SkipFigure:
+            assert spec.filename in CONTACT
+            continue
+        assert plotting.axes_without_units(fig) == [], spec.filename
+
+
+def test_paper_style_pdf_is_vector_with_truetype_fonts(logs, tmp_path):
+    report = plot_runs(load_runs([logs["artc"]]), tmp_path, fmt="pdf", style="paper")
+    assert [p.name for p in report.written] == [f.replace(".png", ".pdf") for f in DRAWN]
+    for p in report.written:
+        data = p.read_bytes()
+        assert data.startswith(b"%PDF")
+        assert b"/Subtype /Image" not in data  # vector: no raster image inside
+        assert b"/FontFile2" in data and b"/Type3" not in data  # embedded TrueType (pdf.fonttype 42)

@@ -438,8 +438,39 @@ def legend_key(color: str, label: str, linestyle: str = "-") -> Line2D:
 
 def panel(ax, letter: str, title: str, ylabel: str) -> None:
     """Title ``(letter) title`` and the y label (with its unit: ``name (unit)``, ``(-)`` if none)."""
-    ax.set_title(f"({letter}) {title}", fontsize="medium", loc="left", wrap=_STYLE.get().one_column_in is not None)
+    text = f"({letter}) {title}"
+    st = _STYLE.get()
+    if st.one_column_in is not None:  # narrow panels: break the title into lines that fit
+        ss = ax.get_subplotspec()
+        ncols = ss.get_gridspec().ncols if ss is not None else 1
+        width_in = ax.figure.get_size_inches()[0] / ncols - 0.55  # less the y label and ticks
+        text = _wrap(text, max(20, int(width_in * 72 / (0.6 * st.rc.get("axes.titlesize", 10)))))
+    ax.set_title(text, fontsize="medium", loc="left")
     ax.set_ylabel(ylabel)
+
+
+def _wrap(text: str, width: int) -> str:
+    """``text`` in lines of at most ``width`` characters, never breaking inside ``$...$``;
+    a line's length counts the math as its source (an overestimate)."""
+    words, cur, inside = [], "", False
+    for ch in text:
+        if ch == "$":
+            inside = not inside
+        if ch == " " and not inside:
+            words.append(cur)
+            cur = ""
+        else:
+            cur += ch
+    words.append(cur)
+    lines, line = [], ""
+    for w in words:
+        if line and len(line) + 1 + len(w) > width:
+            lines.append(line)
+            line = w
+        else:
+            line = f"{line} {w}" if line else w
+    lines.append(line)
+    return "\n".join(lines)
 
 
 def positive(y: np.ndarray) -> np.ndarray:
@@ -503,6 +534,11 @@ def _emptiness(ax) -> str | None:
     return None
 
 
+def _title(ax) -> str:
+    """The panel's title on one line (``?`` if it has none)."""
+    return " ".join((ax.get_title(loc="left") or ax.get_title() or "?").split())
+
+
 def prune_empty_panels(fig: Figure, notes: list[str]) -> int:
     """Leave out the panels of ``fig`` with nothing to show (:func:`_emptiness`), each with a
     note; returns the number of panels left.
@@ -521,7 +557,7 @@ def prune_empty_panels(fig: Figure, notes: list[str]) -> int:
         if ss.rowspan.stop == ss.get_gridspec().nrows and ax.get_xlabel():
             bottom_label[col] = ax.get_xlabel()
     for ax, why in empty:
-        notes.append(f"panel {ax.get_title(loc='left') or '?'} left out: {why}")
+        notes.append(f"panel {_title(ax)} left out: {why}")
     keep = [ax for ax in axes if all(ax is not e for e, _ in empty)]
     grids = {id(ax.get_subplotspec().get_gridspec()): ax.get_subplotspec().get_gridspec() for ax in axes}
     for gid, gs in grids.items():
@@ -544,7 +580,7 @@ def prune_empty_panels(fig: Figure, notes: list[str]) -> int:
         else:
             for ax, why in empty:
                 if any(ax is g for g in gone):
-                    title = ax.get_title(loc="left")
+                    title = _title(ax)
                     ax.set_axis_off()
                     ax.text(0.5, 0.5, f"{title}\nleft out: {why}", transform=ax.transAxes, ha="center",
                             va="center", fontsize="small", color="0.4", wrap=True)
@@ -576,7 +612,7 @@ def axes_without_units(fig: Figure) -> list[str]:
     for ax in fig.axes:
         if not ax.axison:
             continue
-        title = ax.get_title(loc="left") or ax.get_title() or "?"
+        title = _title(ax)
         if not _UNIT.search(ax.get_ylabel()):
             bad.append(f"{title}: y {ax.get_ylabel()!r}")
         ticks = [t for t in ax.get_xticklabels() if t.get_visible() and t.get_text()]
