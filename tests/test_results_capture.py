@@ -2,7 +2,8 @@
 per run and the sentences follow the numbers (synthetic metrics, no simulation)."""
 from __future__ import annotations
 
-from tsrsim.analysis.results import Variant, _capture_sentences, _capture_table, capture_variants
+from tsrsim.analysis.results import Variant, result_sets
+from tsrsim.systems.tsr.results import _capture_sentences, _capture_table, capture_variants
 
 
 def _row(label, **m):
@@ -37,3 +38,20 @@ def test_capture_table_has_a_row_per_run_and_the_seed():
     assert len(lines) == 2 + 2 + len(rows)  # header, rule, seed ARTC / TC, runs
     assert all(line.count("|") == lines[0].count("|") for line in lines)
     assert len({v.label for v in capture_variants()}) == len(rows)  # labels are unique (file stems)
+
+
+def test_the_result_sets_come_from_the_plugins():
+    """`tsrsim results detumble` / `capture`: each set is its system's (SystemPlugin.results)."""
+    sets = result_sets()
+    assert list(sets) == ["detumble", "capture"]
+    assert sets["detumble"].run.__module__ == "tsrsim.systems.dual_arm.results"
+    assert sets["capture"].run.__module__ == "tsrsim.systems.tsr.results"
+
+
+def test_results_cli_keeps_its_options():
+    from tsrsim.cli import build_parser
+
+    args = build_parser("results").parse_args(["results", "detumble", "--duration", "2", "--torque-limit", "3"])
+    assert (args.which, args.duration, args.torque_limit, args.out) == ("detumble", 2.0, 3.0, "docs/results.md")
+    args = build_parser("results").parse_args(["results", "capture"])
+    assert args.which == "capture" and args.runs == "runs/results"

@@ -120,3 +120,22 @@ def test_replay_verify_reproduces_the_box(box_log, capsys):
     rep = json.loads(capsys.readouterr().out)
     assert rep["verified"] and rep["model_differences"] == []
     assert rep["steps_compared"] == rep["steps_logged"] == 151  # 4.5 s / 0.03 s, and t = 0
+
+
+def test_compare_varies_a_key_of_the_box(box, tmp_path, capsys):
+    """`tsrsim compare --vary KEY=a,b` is generic: two masses, the heavier box lags; the
+    logs are plotted overlaid. A system's shorthand (--contact) names its own system."""
+    out = tmp_path / "cmp"
+    assert main(["compare", str(SCENARIO), "--vary", "box.mass_kg=1,4", "--duration", "1", "--out-dir", str(out),
+                 "--json"]) == 0
+    text = capsys.readouterr().out
+    start = text.index("\n[") + 1  # after the one progress line per variant
+    rows = json.loads(text[start: text.rindex("]") + 1])
+    assert [r["variant"] for r in rows] == ["box.mass_kg=1", "box.mass_kg=4"]
+    x_end = [float(read_log(r["log"]).series("/box/state", "q.x")[1][-1]) for r in rows]
+    assert x_end[0] > x_end[1] > 0.1
+    assert (out / "figures" / "box_motion.png").is_file()
+    assert main(["compare", str(SCENARIO), "--contact", "analytic,mujoco", "--out-dir", str(out), "--no-plot"]) == 2
+    err = capsys.readouterr().err
+    assert "compare --contact" in err and "tsr.contact.model, a key of system 'tsr'" in err
+    assert err.count("\n") == 1

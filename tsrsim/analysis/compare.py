@@ -37,7 +37,7 @@ def _vary(text: str) -> tuple[str, list[str]]:
     key, sep, values = text.partition("=")
     vals = [v for v in values.split(",") if v]
     if not sep or not key or not vals:
-        raise TsrsimError(f"compare --vary: expected KEY=a,b (e.g. dual_arm.target.mass_kg=150,200), got {text!r}")
+        raise TsrsimError(f"compare --vary: expected KEY=a,b (a scenario key, one run per value), got {text!r}")
     return key, vals
 
 
@@ -54,7 +54,7 @@ def variants_from_args(args) -> list[tuple[str, str | None, list[str]]]:
     if args.controller:
         out += [(f"controller={c}", c, []) for c in args.controller.split(",") if c]
     if len(out) < 2:
-        raise TsrsimError("compare: give at least two variants, e.g. --controller artc,tc or --vary KEY=a,b")
+        raise TsrsimError("compare: give at least two variants, e.g. --controller A,B or --vary KEY=a,b")
     return out
 
 
@@ -123,7 +123,7 @@ def side_by_side(rows: list[dict], keys: list[str] | None = None) -> str:
 def add_cli(sub) -> None:
     p = sub.add_parser("compare", help="run variants of a scenario and compare their metrics")
     p.add_argument("scenario")
-    p.add_argument("--controller", help="comma-separated controllers (e.g. artc,tc)")
+    p.add_argument("--controller", help="comma-separated controllers (tsrsim list)")
     p.add_argument("--vary", action="append", metavar="KEY=a,b",
                    help="variants of one scenario key, one run per value (repeatable)")
     for option, key, help_, system in _shorthands():

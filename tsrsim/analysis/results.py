@@ -70,7 +70,6 @@ class Variant:
         return re.sub(r"[^A-Za-z0-9_]+", "_", f"{self.scenario}_{self.label}").strip("_")
 
 
-#: simulated time of the torque-limited detumble runs, s (issue 10: long enough to finish)
 def fmt(v, spec=".3g") -> str:
     if v is None:
         return "never"

@@ -19,6 +19,7 @@ DETUMBLE_CASES = ("detumble", "detumble_case_a", "detumble_case_b", "detumble_ca
                   "detumble_case_d", "detumble_case_e")
 
 
+#: simulated time of the torque-limited detumble runs, s (issue 10: long enough to finish)
 LIMITED_DURATION_S = 300.0
 
 
