@@ -98,9 +98,14 @@ def test_two_logs_overlay_and_the_none_run_is_noted(logs, tmp_path):
 
 def test_controller_none_skips_the_controller_figures(logs, tmp_path):
     report = plot_runs(load_runs([logs["none"]]), tmp_path)
-    assert [p.name for p in report.written] == [f for f in DRAWN if f not in CONTROLLER]
+    # Controller none commands zero: its control-input figure has nothing to show either.
+    zero = ["fig9_21_control_inputs.png"]
+    assert [p.name for p in report.written] == [f for f in DRAWN if f not in CONTROLLER + zero]
     skipped = dict(report.skipped)
-    assert sorted(skipped) == sorted(CONTROLLER + CONTACT)
+    assert sorted(skipped) == sorted(CONTROLLER + CONTACT + zero)
+    assert skipped["fig9_21_control_inputs.png"].startswith("nothing to show")
+    assert "fig9_21_control_inputs.png: panel (a) reel tension (pulls A toward the platform) left out: zero throughout" \
+        in report.notes
     assert skipped["fig9_7_8_attitude.png"] == "no log has /controller/state (controller none)"
     assert skipped["fig9_14b_adaptation.png"] == "no log has rho_hat (controller artc)"
     assert "fig9_13_rates.png: vbar_capture / none: no /controller/state (controller none); measured rates only" \
