@@ -25,7 +25,26 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _default_log_path(sc) -> Path:
-    return Path("runs") / f"{sc.name}_{sc.controller.name}.mcap"
+    from tsrsim.paths import scenario_output_path
+
+    return scenario_output_path(f"{sc.name}_{sc.controller.name}.mcap")
+
+
+def _log_path(args, sc) -> Path:
+    """Where the run's log goes: ``--out`` as given, else the scenario's ``log.path`` or the
+    default name, under runs/ (refused if they leave it); never a scenario file of the run,
+    never through a symbolic link, a directory or a device (docs/decisions/0301-output-files.md)."""
+    from tsrsim.paths import check_output_target, scenario_output_path
+    from tsrsim.scenario.loader import scenario_files
+
+    if args.out:
+        out = Path(args.out)
+    elif sc.log.path:
+        out = scenario_output_path(sc.log.path)
+    else:
+        out = _default_log_path(sc)
+    check_output_target(out, inputs=scenario_files(args.scenario))
+    return out
 
 
 def _load(args):
@@ -55,23 +74,35 @@ def cmd_run(args) -> int:
     from tsrsim.core.loop import Simulation
     from tsrsim.analysis.summary import format_table
 
+    from tsrsim.paths import PARTIAL_SUFFIX
+
     sc = _load(args)
-    out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
+    out = _log_path(args, sc) if sc.log.enabled else None
     sim = Simulation(sc)
     progress, close = _progress_bar(sc.duration_s)
     try:
-        result = sim.run(out if sc.log.enabled else None, progress=progress)
+        result = sim.run(out, progress=progress)
     finally:
         close()
     print(f"scenario {sc.name} | controller {sc.controller.name} | {result.status} at t = {result.t_end:.3f} s "
           f"| {result.n_control_steps} control steps in {result.wall_time_s:.2f} s wall "
           f"({result.realtime_factor:.0f}x real time)")
-    if result.log_path is not None:
-        print(f"log: {result.log_path}")
-        if not args.quiet:
-            print(format_table(result.summary))
-    if result.status == "diverged":
+    if result.status == "diverged":  # (first: a table of a diverged run cannot hide it)
         print(f"tsrsim: {result.error}", file=sys.stderr)
+    if result.log_path is not None:
+        partial = Path(str(result.log_path) + PARTIAL_SUFFIX)
+        if partial.exists():  # the writer stalled: the log was not completed
+            print(f"tsrsim: the log could not be completed (the disk stopped accepting writes); what "
+                  f"reached it is in {partial}; {result.log_path} is unchanged", file=sys.stderr)
+        else:
+            print(f"log: {result.log_path}")
+            if not args.quiet:
+                try:
+                    print(format_table(result.summary))
+                except (TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
+                    print(f"tsrsim: warning: no summary table ({type(exc).__name__}: "
+                          f"{str(exc)[:100]}); 'tsrsim summary {result.log_path}' reads the log", file=sys.stderr)
+    if result.status == "diverged":
         return EXIT_SIM
     if result.status == "interrupted":
         print(f"tsrsim: interrupted at t = {result.t_end:.3f} s; the log is complete up to there", file=sys.stderr)
@@ -289,16 +320,57 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"tsrsim: warning: {message}", file=sys.stderr if file is None else file)
 
 
-def main(argv=None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
-    import warnings
+#: Commands that read a log given on the command line: an exception while they interpret
+#: its content is a bad log (exit 2, one line), not a traceback.
+_LOG_READERS = ("summary", "plot", "replay")
 
-    warnings.showwarning = _one_line_warning
-    argv = sys.argv[1:] if argv is None else list(argv)
-    command = _command_of(argv)
-    parser = build_parser(command if command in COMMANDS else "")
-    args = parser.parse_args(argv)
+
+class _Interrupted(KeyboardInterrupt):
+    """SIGTERM / SIGHUP outside a run (start-up, a summary): ends the command like Ctrl-C."""
+
+
+def _interrupt_handlers():
+    """SIGTERM and SIGHUP raise :class:`_Interrupted` once (a burst of signals gives one
+    message and exit 130, not a traceback or exit 143); the previous handlers are returned.
+    A run's own handlers (tsrsim.io.log) take over while it writes a log."""
+    import signal
+
+    fired = []
+
+    def handler(signum, frame):
+        if fired:
+            return  # already stopping
+        fired.append(signum)
+        raise _Interrupted
+
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def main(argv=None) -> int:
+    import threading
+
+    if threading.current_thread() is threading.main_thread():
+        _interrupt_handlers()
+    command = None
     try:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
+        import warnings
+
+        warnings.showwarning = _one_line_warning
+        argv = sys.argv[1:] if argv is None else list(argv)
+        command = _command_of(argv)
+        parser = build_parser(command if command in COMMANDS else "")
+        args = parser.parse_args(argv)
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
         print(f"tsrsim: {exc}", file=sys.stderr)
@@ -308,6 +380,22 @@ def main(argv=None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    except SystemExit as exc:
+        if isinstance(exc.code, int) and exc.code > 128:  # a Terminated from a run's handler
+            print("tsrsim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        raise
+    except OSError as exc:  # a path the OS refuses (an output folder on a read-only disk, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"tsrsim: {where}{exc.strerror or _one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        if command not in _LOG_READERS:
+            raise
+        logs = [a for a in (argv or []) if a.endswith(".mcap")]
+        print(f"tsrsim: {', '.join(logs) or 'log'}: content not as a tsrsim log has it "
+              f"({type(exc).__name__}: {_one_line(exc)[:150]})", file=sys.stderr)
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":

@@ -20,6 +20,7 @@ class ScenarioError(TsrsimError):
 
     def __init__(self, source: str, key: str, expected: str):
         self.source, self.key, self.expected = source, key, expected
+        key = key if len(key) <= 120 else key[:117] + "..."  # (a hostile key: a short excerpt)
         where = f"{source}: " if source else ""
         keypart = f"key '{key}': " if key else ""
         super().__init__(f"{where}{keypart}{expected}")
@@ -52,3 +53,10 @@ class SimulationError(TsrsimError):
         # 9 significant digits: the control step's time as the command line prints it
         # (t_end, 3 decimals), without 6-digit rounding past 1000 s.
         super().__init__(f"simulation failed at t = {t:.9g} s: {quantity} {detail}")
+
+
+class OutputError(TsrsimError):
+    """An output path cannot be written safely: a directory, a device, a symbolic link, outside
+    the output folder, an input of the run, held by another run, or refused by the OS."""
+
+    exit_code = 2

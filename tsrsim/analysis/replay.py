@@ -67,12 +67,17 @@ def load_embedded(path):
     log = read_log(path)
     if "scenario.yaml" not in log.attachments:
         raise LogError(f"{path}: no 'scenario.yaml' attachment; cannot rebuild the run")
+    from tsrsim.scenario.loader import MAX_SCENARIO_BYTES
+
+    if len(log.attachments["scenario.yaml"]) > MAX_SCENARIO_BYTES:  # (bounded as a scenario file is)
+        raise LogError(f"{path}: embedded scenario of {len(log.attachments['scenario.yaml'])} bytes; "
+                       f"a scenario is at most {MAX_SCENARIO_BYTES} bytes")
     try:
         data = load_yaml(log.attachments["scenario.yaml"].decode())
     except DuplicateKeyError as exc:
         raise ScenarioError(f"{path} (embedded scenario)", exc.key, f"duplicate key at line {exc.line}") from None
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise LogError(f"{path}: embedded scenario is not valid YAML: {exc}") from None
+        raise LogError(f"{path}: embedded scenario is not valid YAML: {str(exc).splitlines()[0][:120]}") from None
     scenario = scenario_from_data(_strip_other_system(data, str(path)), f"{path} (embedded scenario)")
     xml = log.attachments.get("model.xml")
     mjb = log.attachments.get("model.mjb")

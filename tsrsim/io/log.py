@@ -34,6 +34,7 @@ missing record, ``truncated=True``); :meth:`LogReader.series` builds one field's
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import queue
 import signal
@@ -53,7 +54,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tsrsim.errors import LogError, LogWriteError
+from tsrsim.errors import LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -259,12 +260,83 @@ class _Stalled(Exception):
     """The writer thread made no progress for STALL_TIMEOUT_S after an interrupt."""
 
 
+class _Output:
+    """The file a LogWriter writes (docs/decisions/0301-output-files.md): the bytes go to
+    ``<target>.partial`` beside the target, renamed over it by :meth:`commit` once complete
+    (a previous log survives until then; a killed run leaves the partial file, readable);
+    ``<target>.lock`` is held (``flock``) meanwhile and names the run, so that a second run
+    on the same target is refused at start. Symbolic links are not followed for writing."""
+
+    def __init__(self, target: str):
+        from tsrsim.paths import LOCK_SUFFIX, PARTIAL_SUFFIX, check_output_target
+
+        check_output_target(target)
+        self.target, self.partial, self.lock_path = target, target + PARTIAL_SUFFIX, target + LOCK_SUFFIX
+        self._lock_fd = self._lock()
+        try:
+            self.replaced_partial = os.path.lexists(self.partial)
+            if self.replaced_partial:  # left by a run that did not finish; we hold the lock
+                os.unlink(self.partial)
+            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            self.release()
+            raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
+        self.file = os.fdopen(fd, "wb", buffering=0)
+
+    def _lock(self) -> int:
+        import fcntl
+        import sys
+
+        for _ in range(10):
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+                             | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.pread(fd, 300, 0).decode("utf-8", "replace").strip() or "another run"
+                os.close(fd)
+                raise OutputError(f"{self.target}: is being written by another run ({holder}); wait for "
+                                  f"it to end or give another --out") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.lock_path).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:  # the holder removed the file between our open and our lock: again
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
+            os.pwrite(fd, f"pid {os.getpid()}: {command}\n".encode(), 0)
+            return fd
+        raise OutputError(f"{self.target}: cannot lock {self.lock_path} (it keeps being replaced)")
+
+    def commit(self) -> None:
+        """The complete log replaces the target (atomically)."""
+        os.replace(self.partial, self.target)
+
+    def release(self) -> None:
+        if self._lock_fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.lock_path)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+
+_DISK_FULL = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT") if hasattr(errno, n)}
+
+
 class _Sink:
     """The stream the mcap Writer writes to: bytes are buffered here and handed, one block per
     :meth:`flush`, to a writer thread through a bounded queue (back-pressure)."""
 
-    def __init__(self, path: str, give_up, max_blocks: int = 64):
-        self._file = open(path, "wb", buffering=0)  # a bad path fails here, in the caller
+    def __init__(self, path, give_up, max_blocks: int = 64):
+        # a path, or an open raw file (an _Output's); a bad path fails here, in the caller
+        self._file = path if hasattr(path, "write") else open(path, "wb", buffering=0)
+        self.name = str(getattr(path, "name", "log")) if hasattr(path, "write") else os.fspath(path)
         self._buf = bytearray()
         self._pos = 0
         self._queue: queue.Queue = queue.Queue(max_blocks)
@@ -295,7 +367,10 @@ class _Sink:
 
     def _check(self) -> None:
         if self.error is not None:
-            raise LogWriteError(f"{self._file.name}: writing the log failed: {self.error}")
+            if isinstance(self.error, OSError) and self.error.errno in _DISK_FULL:
+                raise LogWriteError(f"{self.name}: disk full: the log holds every chunk that fitted "
+                                    f"(readable as it is)")
+            raise LogWriteError(f"{self.name}: writing the log failed: {self.error}")
 
     def flush(self) -> None:
         self._check()
@@ -449,7 +524,9 @@ class LogWriter:
     """Writes one MCAP log (see the module docstring).
 
     Args:
-      path: output file (created or truncated).
+      path: output file: written as ``<path>.partial`` and renamed to ``path`` by :meth:`close`
+        (a previous file survives until then); ``<path>.lock`` refuses a second writer
+        (:class:`~tsrsim.errors.OutputError`).
       chunk_size: uncompressed bytes above which the open chunk is closed.
       compression: ``"lz4"`` (default: measured cheaper than zstd for these records,
         docs/decisions/0202-log-writer.md), ``"zstd"`` or ``""``.
@@ -475,7 +552,13 @@ class LogWriter:
         self._critical = False
         self._abandoned = False
         self._closed = False
-        self._sink = _Sink(self.path, lambda: self._signalled)
+        self._output = _Output(self.path)
+        try:
+            self._sink = _Sink(self._output.file, lambda: self._signalled)
+            self._sink.name = self._output.partial
+        except BaseException:
+            self._output.release()
+            raise
         self._writer = Writer(self._sink, chunk_size=2**62, compression=comp[compression])
         self._chunk = _BlockChunk()
         self._writer._Writer__chunk_builder = self._chunk  # see the module docstring
@@ -792,10 +875,18 @@ class LogWriter:
                 self._flush_chunk()
                 self._writer.finish()
                 self._sink.close()
+            if not self._abandoned:
+                self._output.commit()  # complete: it replaces the target
         finally:
             self._closed = True
             self._next_flush_ns = -1
             self._restore_handlers()
+            self._output.release()
+
+    @property
+    def partial_path(self) -> str:
+        """Where the log is while it is written (and stays if the run did not complete it)."""
+        return self._output.partial
 
     @property
     def abandoned(self) -> bool:

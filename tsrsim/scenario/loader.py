@@ -9,7 +9,9 @@ common schema (:class:`tsrsim.scenario.schema.Scenario`) and the block of the sc
 from __future__ import annotations
 
 import copy
+import os
 import re
+import stat
 from collections.abc import Mapping, Sequence
 from dataclasses import replace
 from pathlib import Path
@@ -20,7 +22,15 @@ import yaml
 from tsrsim.errors import ScenarioError
 from tsrsim.paths import resolve_scenario
 from tsrsim.scenario.schema import ControllerConfig, Scenario
-from tsrsim.scenario.typed import from_data
+from tsrsim.scenario.typed import excerpt, from_data
+
+#: Inputs are bounded (docs/decisions/0302-bounded-inputs.md): a scenario file is a regular
+#: file of at most MAX_SCENARIO_BYTES; a YAML document (a file, a ``--set`` value, a log's
+#: embedded scenario) has at most MAX_YAML_NODES nodes with its aliases expanded ("billion
+#: laughs" is refused before anything is built) and at most MAX_YAML_DEPTH levels of nesting.
+MAX_SCENARIO_BYTES = 1_000_000
+MAX_YAML_NODES = 100_000
+MAX_YAML_DEPTH = 64
 
 
 class _ScenarioLoader(yaml.SafeLoader):
@@ -35,6 +45,41 @@ _ScenarioLoader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
 )
+
+
+class YAMLBoundError(yaml.YAMLError):
+    """A document beyond :data:`MAX_YAML_NODES` (aliases expanded) or :data:`MAX_YAML_DEPTH`."""
+
+
+def _check_bounds(root) -> None:
+    """Refuse a node graph whose expanded tree is too large or too deep, or that is recursive
+    (an alias inside its own anchor). Counted on the nodes (shared by aliases): nothing is
+    expanded."""
+    sizes: dict[int, int] = {}
+    active: set[int] = set()
+
+    def size(node, depth: int) -> int:
+        key = id(node)
+        if key in sizes:
+            return sizes[key]
+        if depth > MAX_YAML_DEPTH:
+            raise YAMLBoundError(f"nesting deeper than {MAX_YAML_DEPTH} levels")
+        if key in active:
+            raise YAMLBoundError("a recursive alias (an alias inside its own anchor)")
+        n = 1
+        if isinstance(node, (yaml.SequenceNode, yaml.MappingNode)):
+            active.add(key)
+            children = node.value if isinstance(node, yaml.SequenceNode) else [c for kv in node.value for c in kv]
+            for child in children:
+                n += size(child, depth + 1)
+                if n > MAX_YAML_NODES:
+                    raise YAMLBoundError(f"more than {MAX_YAML_NODES} values once its aliases are "
+                                         f"expanded (an alias bomb?)")
+            active.discard(key)
+        sizes[key] = n
+        return n
+
+    size(root, 0)
 
 
 class DuplicateKeyError(yaml.YAMLError):
@@ -67,13 +112,40 @@ def load_yaml(text: str):
     :class:`DuplicateKeyError` (a ``yaml.YAMLError``) for a key given twice in one mapping."""
     loader = _ScenarioLoader(text)
     try:
-        node = loader.get_single_node()
+        try:
+            node = loader.get_single_node()
+        except RecursionError:
+            raise YAMLBoundError(f"nesting deeper than {MAX_YAML_DEPTH} levels") from None
         if node is None:
             return None
+        _check_bounds(node)
         _duplicate_key(node)
         return loader.construct_document(node)
     finally:
         loader.dispose()
+
+
+def _read_text(path: Path) -> str:
+    """The text of scenario file ``path``: a regular file of at most MAX_SCENARIO_BYTES (a FIFO
+    or a device is refused without blocking on it)."""
+    src = str(path)
+    fd = os.open(path, os.O_RDONLY | getattr(os, "O_NONBLOCK", 0) | getattr(os, "O_CLOEXEC", 0))
+    try:
+        st = os.fstat(fd)
+        if stat.S_ISDIR(st.st_mode):
+            raise ScenarioError(src, "", "is a directory; give a scenario file")
+        if not stat.S_ISREG(st.st_mode):
+            raise ScenarioError(src, "", "not a regular file (a FIFO, device or socket); give a scenario file")
+        if st.st_size > MAX_SCENARIO_BYTES:
+            raise ScenarioError(src, "", f"file of {st.st_size} bytes; a scenario file is at most "
+                                         f"{MAX_SCENARIO_BYTES} bytes")
+        with os.fdopen(os.dup(fd), "rb") as f:
+            data = f.read(MAX_SCENARIO_BYTES + 1)
+        if len(data) > MAX_SCENARIO_BYTES:
+            raise ScenarioError(src, "", f"a scenario file is at most {MAX_SCENARIO_BYTES} bytes")
+        return data.decode("utf-8")
+    finally:
+        os.close(fd)
 
 
 def _deep_merge(base: dict, over: dict) -> dict:
@@ -86,15 +158,19 @@ def _deep_merge(base: dict, over: dict) -> dict:
     return out
 
 
-def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict:
+def _read_yaml(path: Path, chain: tuple[Path, ...] = (), files: list | None = None) -> dict:
     src = str(path)
     if not path.exists():
         raise ScenarioError(src, "", "file not found (give a path or a bundled scenario name, see 'tsrsim list')")
+    if files is not None:
+        files.append(path)
     try:
-        data = load_yaml(path.read_text())
+        data = load_yaml(_read_text(path))
     except DuplicateKeyError as exc:
         raise ScenarioError(src, exc.key, f"duplicate key at line {exc.line} (first given at line "
                                           f"{exc.first_line}); give each key once") from None
+    except YAMLBoundError as exc:
+        raise ScenarioError(src, "", f"refused: {exc}") from None
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         at = f" at line {mark.line + 1}, column {mark.column + 1}" if mark else ""
@@ -109,12 +185,19 @@ def _read_yaml(path: Path, chain: tuple[Path, ...] = ()) -> dict:
     parent = data.pop("extends", None)
     if parent is not None:
         if not isinstance(parent, str):
-            raise ScenarioError(src, "extends", f"expected a file name, got {parent!r}")
+            raise ScenarioError(src, "extends", f"expected a file name, got {excerpt(parent)}")
         ppath = (path.parent / parent).resolve()
         if ppath in chain or ppath == path.resolve():
             raise ScenarioError(src, "extends", f"circular 'extends' through {parent}")
-        data = _deep_merge(_read_yaml(ppath, chain + (path.resolve(),)), data)
+        data = _deep_merge(_read_yaml(ppath, chain + (path.resolve(),), files), data)
     return data
+
+
+def scenario_files(name_or_path: str | Path) -> list[Path]:
+    """The files a scenario reads: the file and its ``extends`` chain (never an output)."""
+    files: list[Path] = []
+    _read_yaml(Path(resolve_scenario(name_or_path)), files=files)
+    return files
 
 
 def parse_override(text: str) -> tuple[list[str], Any]:
@@ -128,9 +211,11 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     try:
         value = load_yaml(raw) if raw.strip() else None
     except DuplicateKeyError as exc:
-        raise ScenarioError("--set", key, f"value {raw!r} gives key '{exc.key}' twice") from None
+        raise ScenarioError("--set", key, f"value {excerpt(raw)} gives key '{exc.key}' twice") from None
+    except YAMLBoundError as exc:
+        raise ScenarioError("--set", key, f"value {excerpt(raw)} refused: {exc}") from None
     except yaml.YAMLError:
-        raise ScenarioError("--set", key, f"value {raw!r} is not valid YAML") from None
+        raise ScenarioError("--set", key, f"value {excerpt(raw)} is not valid YAML") from None
     return parts, value
 
 
@@ -181,7 +266,7 @@ def scenario_from_data(data: dict, source: str = "") -> Scenario:
     if system is None or not isinstance(system, str):
         return from_data(Scenario, {k: v for k, v in data.items() if k not in names}, source, also=tuple(names))
     if system not in names:
-        raise ScenarioError(source, "system", f"unknown system {system!r}; expected one of: {', '.join(names)}")
+        raise ScenarioError(source, "system", f"unknown system {excerpt(system)}; expected one of: {', '.join(names)}")
     for other in names:
         if other != system and other in data:
             raise ScenarioError(source, _first_key(other, data[other]),
@@ -231,7 +316,8 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | Seque
         data = {**data, "duration_s": duration}
     if overrides:
         data = apply_overrides(data, overrides)
-        shown = (f"{k}={v!r}" for k, v in overrides.items()) if isinstance(overrides, Mapping) else overrides
+        shown = ((f"{k}={excerpt(v)}" for k, v in overrides.items()) if isinstance(overrides, Mapping)
+                 else (o if len(o) <= 80 else o[:77] + "..." for o in overrides))
         given.append(f"--set {', '.join(shown)}")
     if given:
         src = f"{path} (with {'; '.join(given)})"

@@ -15,6 +15,7 @@ Field metadata ``doc`` is the documentation of the key (used by ``tsrsim validat
 from __future__ import annotations
 
 import dataclasses
+import reprlib
 import math
 import re
 import types
@@ -25,6 +26,18 @@ from tsrsim.errors import ScenarioError
 
 _MISSING = dataclasses.MISSING
 _YAML12_FLOAT = re.compile(r"[-+]?(\.[0-9]+|[0-9]+(\.[0-9]*)?)([eE][-+]?[0-9]+)")
+
+
+_REPR = reprlib.Repr()
+_REPR.maxstring, _REPR.maxother, _REPR.maxlist, _REPR.maxtuple, _REPR.maxdict, _REPR.maxlevel = 40, 40, 4, 4, 4, 2
+EXCERPT_CHARS = 60
+
+
+def excerpt(value) -> str:
+    """A short ``repr`` of ``value`` for an error message (at most about EXCERPT_CHARS
+    characters, never the whole of a large value)."""
+    text = _REPR.repr(value)
+    return text if len(text) <= EXCERPT_CHARS else text[:EXCERPT_CHARS - 3] + "..."
 
 
 def spec(default=_MISSING, *, doc: str = "", default_factory=_MISSING, **bounds):
@@ -97,7 +110,7 @@ def _convert(tp, value, source: str, key: str):
                 errors.append(exc)
         if len(errors) == 1:
             raise errors[0]
-        raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {value!r}")
+        raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {excerpt(value)}")
     if dataclasses.is_dataclass(tp):
         if value is None:  # 'controller:' with nothing after it, or '--set controller='
             raise ScenarioError(source, key, "expected a mapping of keys, got nothing (null); "
@@ -106,37 +119,37 @@ def _convert(tp, value, source: str, key: str):
     if tp is bool:
         if isinstance(value, bool):
             return value
-        raise ScenarioError(source, key, f"expected true or false, got {value!r}")
+        raise ScenarioError(source, key, f"expected true or false, got {excerpt(value)}")
     if tp is int:
         if isinstance(value, int) and not isinstance(value, bool):
             return value
-        raise ScenarioError(source, key, f"expected an integer, got {value!r}")
+        raise ScenarioError(source, key, f"expected an integer, got {excerpt(value)}")
     if tp is float:
         if isinstance(value, str) and _YAML12_FLOAT.fullmatch(value.strip()):
             value = float(value)  # PyYAML (YAML 1.1) reads 1e-9 as a string; YAML 1.2 as a number
         if isinstance(value, (int, float)) and not isinstance(value, bool):
             f = float(value)
             if not math.isfinite(f):
-                raise ScenarioError(source, key, f"expected a finite number, got {value!r}")
+                raise ScenarioError(source, key, f"expected a finite number, got {excerpt(value)}")
             return f
-        raise ScenarioError(source, key, f"expected a number, got {value!r}")
+        raise ScenarioError(source, key, f"expected a number, got {excerpt(value)}")
     if tp is str:
         if isinstance(value, str):
             return value
-        raise ScenarioError(source, key, f"expected a string, got {value!r}")
+        raise ScenarioError(source, key, f"expected a string, got {excerpt(value)}")
     if origin is Literal:
         if value in get_args(tp):
             return value
-        raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {value!r}")
+        raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {excerpt(value)}")
     if origin is tuple:
         args = get_args(tp)
         inner = args[0] if args else Any
         if not isinstance(value, (list, tuple)):
-            raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {value!r}")
+            raise ScenarioError(source, key, f"expected {_type_name(tp)}, got {excerpt(value)}")
         return tuple(_convert(inner, v, source, f"{key}[{i}]") for i, v in enumerate(value))
     if origin is dict or tp is dict:
         if not isinstance(value, dict):
-            raise ScenarioError(source, key, f"expected a mapping, got {value!r}")
+            raise ScenarioError(source, key, f"expected a mapping, got {excerpt(value)}")
         args = get_args(tp)
         vt = args[1] if len(args) == 2 else Any
         return {str(k): _convert(vt, v, source, f"{key}.{k}") for k, v in value.items()}
@@ -154,7 +167,7 @@ def from_data(cls, data, source: str = "", prefix: str = "", *, given: dict | No
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ScenarioError(source, where, f"expected a mapping, got {data!r}")
+        raise ScenarioError(source, where, f"expected a mapping, got {excerpt(data)}")
     hints = get_type_hints(cls)
     fields = {f.name: f for f in dataclasses.fields(cls) if f.init and not f.metadata.get("block")}
     unknown = [k for k in data if k not in fields]
