@@ -55,6 +55,19 @@ def _load(args):
                          duration=getattr(args, "duration", None))
 
 
+def _simulation(args, sc):
+    """The scenario's Simulation. A ValueError while its model is built from a validated
+    scenario (MuJoCo refusing an inertia, a singular mass matrix) is the scenario's: one line,
+    exit 2 (docs/decisions/0303-physical-validation.md)."""
+    from tsrsim.core.loop import Simulation
+    from tsrsim.errors import ScenarioError
+
+    try:
+        return Simulation(sc)
+    except ValueError as exc:
+        raise ScenarioError(str(args.scenario), "", f"not a physical system: {_one_line(exc)}") from None
+
+
 def _progress_bar(duration):
     if not sys.stderr.isatty():
         return None, lambda: None
@@ -71,14 +84,13 @@ def _progress_bar(duration):
 
 
 def cmd_run(args) -> int:
-    from tsrsim.core.loop import Simulation
     from tsrsim.analysis.summary import format_table
 
     from tsrsim.paths import PARTIAL_SUFFIX
 
     sc = _load(args)
     out = _log_path(args, sc) if sc.log.enabled else None
-    sim = Simulation(sc)
+    sim = _simulation(args, sc)
     progress, close = _progress_bar(sc.duration_s)
     try:
         result = sim.run(out, progress=progress)
@@ -158,10 +170,9 @@ def cmd_validate(args) -> int:
     if not args.scenario:
         raise TsrsimError("validate: give a SCENARIO (or --keys)")
     sc = _load(args)
-    # Build the simulation too: controller params are validated by the controller.
-    from tsrsim.core.loop import Simulation
-
-    Simulation(sc)
+    # Build the simulation too: controller params are validated by the controller, the
+    # model by MuJoCo (what validate accepts, run can run).
+    _simulation(args, sc)
     print(f"{args.scenario}: valid ({sc.system}, controller {sc.controller.name}, {sc.duration_s:g} s, "
           f"dt {sc.physics.timestep_s:g} s x {sc.substeps} per control period)")
     return EXIT_OK

@@ -11,12 +11,15 @@ Units are SI and radians unless the key says otherwise (``_deg``, ``_deg_s``).
 from __future__ import annotations
 
 import math
+import re
 from dataclasses import dataclass
 from typing import Any, Literal
 
 import yaml
 
-from tsrsim.scenario.typed import spec, to_data
+from tsrsim.scenario.typed import excerpt, spec, to_data
+
+_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._+-]{0,99}")
 
 W_ORBIT = 0.001033  # rad/s, docs/model/frames-and-orbit.md
 
@@ -55,8 +58,10 @@ class OrbitConfig:
 class LogConfig:
     enabled: bool = spec(True, doc="write an MCAP log")
     path: str | None = spec(None, doc="log file; default runs/<scenario>_<controller>.mcap")
-    frame_rate_hz: float = spec(25.0, doc="rate of foxglove.FrameTransforms messages, Hz", gt=0.0)
-    chunk_size_bytes: int = spec(262144, doc="MCAP chunk size, bytes", ge=1024)
+    frame_rate_hz: float = spec(25.0, doc="rate of foxglove.FrameTransforms messages, Hz (0.001 to 10^6)", ge=1e-3,
+                                le=1e6, ge_why="at least one frame every 1000 s")
+    chunk_size_bytes: int = spec(262144, doc="MCAP chunk size, bytes (1 KiB to 64 MiB)", ge=1024, le=64 * 2**20,
+                                 le_why="the largest chunk a reader decompresses (tsrsim.io.log)")
 
 
 @dataclass(frozen=True)
@@ -65,7 +70,8 @@ class Scenario:
     system: str = spec(doc="which system to simulate (a registered system: tsrsim list)")
     description: str = spec("", doc="one-line description")
     seed: int = spec(0, doc="seed of the single random generator of the run", ge=0)
-    duration_s: float = spec(60.0, doc="simulated duration, s", gt=0.0)
+    duration_s: float = spec(60.0, doc="simulated duration, s (at most 10^7)", gt=0.0, le=1e7,
+                             le_why="116 days; the step count and the log's nanosecond times stay exact")
     physics: PhysicsConfig = spec(default_factory=PhysicsConfig, doc="physics step")
     control: ControlConfig = spec(default_factory=ControlConfig, doc="control period")
     controller: ControllerConfig = spec(default_factory=ControllerConfig, doc="control law")
@@ -75,6 +81,9 @@ class Scenario:
     config: Any = spec(None, doc="the system's block", block=True)
 
     def __post_init__(self):
+        if not _NAME.fullmatch(self.name):
+            raise ValueError(f"key 'name': expected 1 to 100 letters, digits and . _ + - starting with a letter "
+                             f"or digit (it names the log file), got {excerpt(self.name)}")
         ratio = self.control.period_s / self.physics.timestep_s
         if abs(ratio - round(ratio)) > 1e-9 * max(1.0, ratio) or round(ratio) < 1:
             raise ValueError(

@@ -82,11 +82,14 @@ def _check_bounds(value, md: dict, source: str, key: str) -> None:
         if not isinstance(v, (int, float)) or isinstance(v, bool):
             continue
         if "gt" in md and not v > md["gt"]:
-            raise ScenarioError(source, key, f"expected a value > {md['gt']}, got {v}")
+            why = f" ({md['gt_why']})" if md.get("gt_why") else ""
+            raise ScenarioError(source, key, f"expected a value > {md['gt']}{why}, got {v}")
         if "ge" in md and not v >= md["ge"]:
-            raise ScenarioError(source, key, f"expected a value >= {md['ge']}, got {v}")
+            why = f" ({md['ge_why']})" if md.get("ge_why") else ""
+            raise ScenarioError(source, key, f"expected a value >= {md['ge']}{why}, got {v}")
         if "lt" in md and not v < md["lt"]:
-            raise ScenarioError(source, key, f"expected a value < {md['lt']}, got {v}")
+            why = f" ({md['lt_why']})" if md.get("lt_why") else ""
+            raise ScenarioError(source, key, f"expected a value < {md['lt']}{why}, got {v}")
         if "le" in md and not v <= md["le"]:
             why = f" ({md['le_why']})" if md.get("le_why") else ""
             raise ScenarioError(source, key, f"expected a value <= {md['le']}{why}, got {v}")

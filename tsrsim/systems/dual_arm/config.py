@@ -9,8 +9,10 @@ from tsrsim.scenario.typed import spec
 
 @dataclass(frozen=True)
 class DualArmTarget:
-    mass_kg: float = spec(200.0, doc="grasped target mass, kg", gt=0.0)
-    inertia_kg_m2: float = spec(220.0, doc="target yaw inertia about its centroid, kg m^2", gt=0.0)
+    mass_kg: float = spec(200.0, doc="grasped target mass, kg (at most 10^7)", gt=0.0, le=1e7,
+                          le_why="heavier targets make MuJoCo's mass matrix singular (docs/decisions/0303)")
+    inertia_kg_m2: float = spec(220.0, doc="target yaw inertia about its centroid, kg m^2 (at most 10^9)", gt=0.0,
+                                le=1e9, le_why="beyond it the mass matrix is singular in double precision")
     b_t_m: float = spec(0.3, doc="distance from arm a's tip to the target centroid along link 3, m", gt=0.0)
 
 
