@@ -134,9 +134,10 @@ def _start_long_run(tmp_path, **popen):
     proc = subprocess.Popen([sys.executable, "-m", "tsrsim", "run", "detumble", "--duration", "3000",
                              "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=env, **popen)
+    partial = Path(str(out) + ".partial")  # the log while it is written (renamed when complete)
     deadline = time.monotonic() + 60
     while time.monotonic() < deadline:  # wait until some chunks are on disk
-        if out.exists() and out.stat().st_size > 600_000:
+        if partial.exists() and partial.stat().st_size > 600_000:
             return proc, out
         time.sleep(0.1)
     proc.kill()
@@ -161,7 +162,8 @@ def test_kill_9_keeps_every_completed_chunk(tmp_path):
     proc, out = _start_long_run(tmp_path, start_new_session=True)
     os.killpg(proc.pid, signal.SIGKILL)
     proc.wait(timeout=30)
-    log = read_log(out)
+    assert not out.exists()  # a killed run's log stays under its temporary name, readable
+    log = read_log(str(out) + ".partial")
     assert log.truncated
     t = [t_ns for t_ns, _ in log.messages["/dual_arm/state"]]
     assert len(t) > 100 and t == sorted(t)

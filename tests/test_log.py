@@ -238,7 +238,7 @@ def test_truncated_files_read_every_complete_chunk(run_logs, tmp_path):
         read_log(p)
 
 
-def test_a_bit_flip_in_a_chunk_stops_there_and_says_so(run_logs, tmp_path):
+def test_a_bit_flip_in_a_chunk_skips_that_chunk_reads_the_rest_and_says_so(run_logs, tmp_path):
     data = bytearray(run_logs["detumble"].read_bytes())
     full = read_log(run_logs["detumble"]).load("/dual_arm/command")
     with open(run_logs["detumble"], "rb") as f:
@@ -248,9 +248,11 @@ def test_a_bit_flip_in_a_chunk_stops_there_and_says_so(run_logs, tmp_path):
     p = tmp_path / "flip.mcap"
     p.write_bytes(bytes(data))
     log = read_log(p)
-    got = log.load("/dual_arm/command")
-    assert log.truncated and log.truncation_reason
-    assert 0 < len(got) < len(full) and got == full[:len(got)]
+    with pytest.warns(UserWarning, match="damaged chunk"):
+        got = log.load("/dual_arm/command")
+    assert log.truncated and log.truncation_reason and list(log.bad_chunks) == [c.chunk_start_offset]
+    lost = [m for m in full if c.message_start_time <= m[0] + RUN_EPOCH_NS <= c.message_end_time]
+    assert 0 < len(lost) and got == [m for m in full if m not in lost]  # every other chunk is read
 
 
 # --------------------------------------------------------------------------- signals
@@ -260,8 +262,9 @@ def _start(tmp_path, duration=3000, **popen):
                              "--out", str(out), "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
                             text=True, env=ENV, **popen)
     deadline = time.monotonic() + 90
+    partial = Path(str(out) + ".partial")  # (renamed to out when complete)
     while time.monotonic() < deadline:
-        if out.exists() and out.stat().st_size > 400_000:  # a few chunks on disk
+        if partial.exists() and partial.stat().st_size > 400_000:  # a few chunks on disk
             return proc, out
         time.sleep(0.05)
     proc.kill()
@@ -309,7 +312,8 @@ def test_kill_9_loses_at_most_the_last_simulated_second(tmp_path):
     rest = proc.stdout.read()  # what it printed before it died
     proc.wait(timeout=30)
     t_kill = float(rest.split()[-1]) if rest.split() else t_seen
-    log = read_log(out)
+    assert not out.exists()  # a killed run leaves its partial file, readable
+    log = read_log(str(out) + ".partial")
     assert log.truncated
     t, _ = log.series("/dual_arm/state", "t")
     assert len(t) > 100 and np.all(np.diff(t) > 0)

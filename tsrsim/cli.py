@@ -370,8 +370,18 @@ def _one_line(exc: BaseException) -> str:
 def main(argv=None) -> int:
     import threading
 
-    if threading.current_thread() is threading.main_thread():
-        _interrupt_handlers()
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = _interrupt_handlers() if main_thread else {}
+    try:
+        return _main(argv)
+    finally:
+        import signal
+
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+
+
+def _main(argv) -> int:
     command = None
     try:
         os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it

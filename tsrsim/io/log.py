@@ -917,6 +917,60 @@ except ImportError:  # pragma: no cover
     pass
 
 
+MAX_CHUNK_BYTES = 128 * 2**20
+"""The largest decompressed chunk the reader accepts (twice the largest chunk a scenario may
+ask for): a chunk declaring more, or inflating beyond what it declares, is a bad chunk,
+skipped and reported (docs/decisions/0304-hostile-logs.md)."""
+
+
+class _BadChunk(Exception):
+    pass
+
+
+def _inflate(chunk: Chunk) -> bytes:
+    """The chunk's records, decompressed to at most its declared size (itself at most
+    MAX_CHUNK_BYTES): memory is bounded whatever the compressed bytes expand to."""
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES:
+        raise _BadChunk(f"declares {size} bytes decompressed (at most {MAX_CHUNK_BYTES} are read)")
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+    elif chunk.compression == "zstd":
+        import io
+
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as reader:
+            data = reader.read(size + 1)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise _BadChunk(f"compression {chunk.compression[:20]!r} is not lz4, zstd or none")
+    if len(data) != size:
+        raise _BadChunk(f"decompresses to {'more' if len(data) > size else len(data)} bytes, "
+                        f"not the {size} it declares")
+    return data
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records of ``chunk`` (bounded decompression, CRC checked); _BadChunk if damaged."""
+    import dataclasses
+
+    try:
+        raw = _inflate(chunk)
+        return breakup_chunk(dataclasses.replace(chunk, compression="", data=raw), validate_crc=True)
+    except _BadChunk:
+        raise
+    except (*_DAMAGE, MemoryError) as exc:
+        raise _BadChunk(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__) from None
+
+
+class _FieldError(LogError, KeyError):
+    """A topic or field a log does not have (a KeyError as before, and a LogError: one line)."""
+
+    __str__ = Exception.__str__
+
+
 def _read_varint(data, pos: int) -> tuple[int, int]:
     shift = result = 0
     while True:
@@ -1106,6 +1160,7 @@ class LogReader:
         self.topics: dict[str, str] = {}  # topic -> schema name
         self.truncated = False
         self.truncation_reason = ""
+        self.bad_chunks: dict[int, str] = {}  # file offset -> why it was skipped
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._decoders: dict[int, _Decoder] = {}
@@ -1186,10 +1241,33 @@ class LogReader:
             raise LogError(f"{self.path}: log ends before its first complete message "
                            f"(truncated or damaged: {self.truncation_reason})")
 
+    def _skip_chunk(self, offset: int, why: str) -> None:
+        """A damaged chunk is skipped and reported; the records after it are read."""
+        import warnings
+
+        if offset not in self.bad_chunks:
+            self.bad_chunks[offset] = why
+            warnings.warn(f"{self.path}: damaged chunk at byte {offset} skipped ({why[:120]}); "
+                          f"the rest of the log is read", stacklevel=3)
+        self.truncated = True
+        self.truncation_reason = self.truncation_reason or f"damaged chunk at byte {offset}: {why[:200]}"
+
     def _linear_records(self, f):
         f.seek(0)
         try:
-            yield from StreamReader(f, validate_crcs=True).records
+            reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=MAX_CHUNK_BYTES)
+            where = f.tell()
+            for record in reader.records:
+                if isinstance(record, Chunk):
+                    try:
+                        records = _chunk_records(record)
+                    except _BadChunk as exc:
+                        self._skip_chunk(where, str(exc))
+                        records = ()
+                    yield from records
+                else:
+                    yield record
+                where = f.tell()
         except _DAMAGE as exc:
             self.truncated = True
             self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
@@ -1202,18 +1280,23 @@ class LogReader:
             if self._indexed:
                 # Chunk by chunk in file order (mcap's SeekingReader.iter_messages without
                 # log-time order decompresses every chunk before it yields a message).
-                try:
-                    for index in self._chunk_indexes:
-                        if wanted is not None and not wanted & index.message_index_offsets.keys():
-                            continue
+                for index in self._chunk_indexes:
+                    if wanted is not None and not wanted & index.message_index_offsets.keys():
+                        continue
+                    try:  # one damaged chunk is skipped (and reported); the others are read
                         f.seek(index.chunk_start_offset + 1 + 8)
                         chunk = Chunk.read(ReadDataStream(f))
-                        for record in breakup_chunk(chunk, validate_crc=True):
-                            if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                                yield self._channels[record.channel_id], record
-                except _DAMAGE as exc:
-                    self.truncated = True
-                    self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                        records = _chunk_records(chunk)
+                        undefined = [r.channel_id for r in records
+                                     if isinstance(r, Message) and r.channel_id not in self._channels]
+                        if undefined:
+                            raise _BadChunk(f"message on undefined channel id {undefined[0]}")
+                    except (_BadChunk, *_DAMAGE, OSError) as exc:
+                        self._skip_chunk(index.chunk_start_offset, str(exc) or type(exc).__name__)
+                        continue
+                    for record in records:
+                        if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
+                            yield self._channels[record.channel_id], record
                 return
             for record in self._linear_records(f):
                 if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
@@ -1283,7 +1366,7 @@ class LogReader:
     def columns(self, topic: str, keys: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
         """``(t_s, [values of each key])`` in one pass over ``topic`` (see :meth:`series`)."""
         if topic not in self.topics:
-            raise KeyError(f"{self.path}: no topic {topic!r}; topics: {sorted(self.topics)}")
+            raise _FieldError(f"{self.path}: no topic {topic!r}; topics: {sorted(self.topics)}")
         paths = [k.split(".") for k in keys]
         times: list[int] = []
         values: list[list] = [[] for _ in keys]  # the general path: one value per message
@@ -1328,8 +1411,8 @@ class LogReader:
                     for part in parts:
                         value = value[int(part)] if isinstance(value, list) else value[part]
                 except (KeyError, IndexError, ValueError, TypeError):
-                    raise KeyError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s "
-                                   f"has no field {keys[i]!r}") from None
+                    raise _FieldError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s "
+                                      f"has no field {keys[i]!r}") from None
                 values[i].append(value)
             times.append(t_ns)
         drain()
