@@ -33,9 +33,25 @@ MAX_YAML_NODES = 100_000
 MAX_YAML_DEPTH = 64
 
 
+class YAMLBoundError(yaml.YAMLError):
+    """A document beyond :data:`MAX_YAML_NODES` (aliases expanded) or :data:`MAX_YAML_DEPTH`."""
+
+
 class _ScenarioLoader(yaml.SafeLoader):
     """PyYAML's safe loader with YAML 1.2 exponent floats (``1e6``, ``2.5E-3``: numbers, not
-    the strings YAML 1.1 makes of them). Duplicate keys are found by :func:`_duplicate_key`."""
+    the strings YAML 1.1 makes of them). Duplicate keys are found by :func:`_duplicate_key`;
+    nesting beyond MAX_YAML_DEPTH is refused while the document is composed."""
+
+    _depth = 0
+
+    def compose_node(self, parent, index):
+        self._depth += 1
+        try:
+            if self._depth > MAX_YAML_DEPTH:
+                raise YAMLBoundError(f"nesting deeper than {MAX_YAML_DEPTH} levels")
+            return super().compose_node(parent, index)
+        finally:
+            self._depth -= 1
 
 
 # A copy of the resolver table (add_implicit_resolver would otherwise change SafeLoader's).
@@ -45,10 +61,6 @@ _ScenarioLoader.add_implicit_resolver(
     re.compile(r"^[-+]?(?:\.[0-9]+|[0-9]+(?:\.[0-9]*)?)[eE][-+]?[0-9]+$"),
     list("-+0123456789."),
 )
-
-
-class YAMLBoundError(yaml.YAMLError):
-    """A document beyond :data:`MAX_YAML_NODES` (aliases expanded) or :data:`MAX_YAML_DEPTH`."""
 
 
 def _check_bounds(root) -> None:
@@ -107,9 +119,29 @@ def _duplicate_key(node, path: str = "") -> None:
             _duplicate_key(item, f"{path}[{i}]")
 
 
+_FLOW_TOKENS = re.compile(r"""'(?:[^']|'')*'|"(?:[^"\\]|\\.)*"|#[^\n]*|[\[\]{}]""")
+
+
+def _flow_depth(text: str) -> int:
+    """The deepest nesting of flow collections (``[``, ``{``) in ``text``, outside quoted
+    strings and comments (an estimate; PyYAML's scanner is quadratic in it, so it is checked
+    before the text reaches the scanner)."""
+    depth = deepest = 0
+    for m in _FLOW_TOKENS.finditer(text):
+        c = m.group()
+        if c in "[{":
+            depth += 1
+            deepest = max(deepest, depth)
+        elif c in "]}":
+            depth = max(0, depth - 1)
+    return deepest
+
+
 def load_yaml(text: str):
     """YAML text -> data, as scenario files are read: YAML 1.2 exponent floats, and a
     :class:`DuplicateKeyError` (a ``yaml.YAMLError``) for a key given twice in one mapping."""
+    if ("[" in text or "{" in text) and _flow_depth(text) > MAX_YAML_DEPTH:
+        raise YAMLBoundError(f"nesting deeper than {MAX_YAML_DEPTH} levels")
     loader = _ScenarioLoader(text)
     try:
         try:

@@ -1,0 +1,132 @@
+"""Hostile logs (issue 12, docs/decisions/0304): wrong-shape channels, a corrupt embedded model,
+a chunk inflating to 200 MB, one bad chunk among good ones. Exit 2 with one line (or 0 with a
+warning for a skipped chunk), bounded memory, no traceback."""
+from __future__ import annotations
+
+import struct
+import time
+import tracemalloc
+import zlib
+from pathlib import Path
+
+import pytest
+
+from _hostile import assert_one_line
+from tsrsim.io.log import MAX_CHUNK_BYTES, LogWriter, read_log
+
+
+def _copy_header(src, dst: Path, *, attachments=None, channels=()):
+    """A log at ``dst`` with ``src``'s metadata and attachments (some replaced), and the given
+    ``(topic, messages)`` as JSON channels."""
+    log = read_log(src)
+    with LogWriter(dst) as w:
+        for name, data in log.metadata.items():
+            w.add_metadata(name, data)
+        for name, data in {**log.attachments, **(attachments or {})}.items():
+            w.add_attachment(name, data, log.attachment_media_types.get(name, "application/octet-stream"))
+        for topic, messages in channels:
+            cid = w.channel(topic, "hostile.Wrong", {"type": "object"})
+            for i, m in enumerate(messages):
+                w.write(cid, i * 5_000_000, m)
+    return dst
+
+
+@pytest.mark.parametrize("command", ["summary", "plot", "replay"])
+def test_a_wrong_shape_momentum_channel_is_one_line(tmp_path, cli, real_logs, command):
+    bad = _copy_header(real_logs["detumble"], tmp_path / "wrong.mcap",
+                       channels=[("/dual_arm/momentum", [{"L_z": "abc"}, {"x": [1, 2, 3]}]),
+                                 ("/dual_arm/state", [{"q": 3}])])
+    args = [command, bad] + (["--out", tmp_path / "figs"] if command == "plot" else [])
+    code, _, err = cli(*args)
+    assert code == 2, err
+    assert_one_line(err)
+
+
+def test_a_corrupt_embedded_model_is_one_line_in_replay(tmp_path, cli, real_logs):
+    bad = _copy_header(real_logs["detumble"], tmp_path / "model.mcap",
+                       attachments={"model.mjb": b"\x00garbage" * 100, "model.xml": b"<mujoco><bad"},
+                       channels=[("/dual_arm/state", [{"t": 0.0}])])
+    code, _, err = cli("replay", bad, "--verify")
+    assert code == 2 and "model" in err
+    assert_one_line(err)
+
+
+def _chunk_record(compressed: bytes, declared: int, compression: str, t_ns: int) -> bytes:
+    comp = compression.encode()
+    body = (struct.pack("<QQQI", t_ns, t_ns, declared, 0) + struct.pack("<I", len(comp)) + comp
+            + struct.pack("<Q", len(compressed)) + compressed)
+    return struct.pack("<BQ", 0x06, len(body)) + body
+
+
+def _zstd_zeros(n: int) -> bytes:
+    import zstandard
+
+    c = zstandard.ZstdCompressor(level=19).compressobj()
+    block = bytes(1 << 20)
+    return b"".join(c.compress(block) for _ in range(n >> 20)) + c.flush()
+
+
+def _spliced(real: Path, record: bytes) -> bytes:
+    """``real`` with ``record`` inserted before its second chunk."""
+    from mcap.reader import make_reader
+
+    data = real.read_bytes()
+    with open(real, "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    at = chunks[1].chunk_start_offset
+    return data[:at] + record + data[at:]
+
+
+@pytest.mark.parametrize("declared", ["honest", "lying"])
+def test_a_chunk_inflating_to_200_MB_is_skipped_in_bounded_memory(tmp_path, cli, real_logs, declared):
+    zeros = _zstd_zeros(200 << 20)
+    assert len(zeros) < 100_000  # a small file, a 200 MB chunk
+    size = 200 << 20 if declared == "honest" else 1000
+    p = tmp_path / "bomb.mcap"
+    p.write_bytes(_spliced(real_logs["detumble"], _chunk_record(zeros, size, "zstd", 1_700_000_000 * 10**9)))
+    full = read_log(real_logs["detumble"]).load("/dual_arm/state")
+    tracemalloc.start()
+    t0 = time.perf_counter()
+    log = read_log(p)
+    with pytest.warns(UserWarning, match="damaged chunk"):
+        got = log.load("/dual_arm/state")
+    elapsed = time.perf_counter() - t0
+    _, peak = tracemalloc.get_traced_memory()
+    tracemalloc.stop()
+    assert peak < 50e6 and elapsed < 10, (peak, elapsed)
+    assert got == full  # every real chunk is read
+    assert log.bad_chunks and size <= MAX_CHUNK_BYTES or "declares" in next(iter(log.bad_chunks.values()))
+    code, _, err = cli("summary", p)
+    assert code == 0 and "damaged chunk" in err and "Traceback" not in err
+
+
+def test_one_bad_chunk_does_not_hide_the_later_ones(tmp_path, real_logs):
+    from mcap.reader import make_reader
+
+    data = bytearray(real_logs["detumble"].read_bytes())
+    with open(real_logs["detumble"], "rb") as f:
+        chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
+    assert len(chunks) >= 3
+    c = chunks[0]
+    data[c.chunk_start_offset + c.chunk_length - 20] ^= 0xFF
+    for name, blob in (("indexed", bytes(data)), ("no_summary", bytes(data[:chunks[-1].chunk_start_offset
+                                                                            + chunks[-1].chunk_length]))):
+        p = tmp_path / f"{name}.mcap"
+        p.write_bytes(blob)
+        log = read_log(p)
+        with pytest.warns(UserWarning, match="damaged chunk"):
+            t, _ = log.series("/dual_arm/state", "q.base_x")
+        assert log.truncated and len(log.bad_chunks) == 1
+        assert t[-1] >= chunks[-1].message_end_time * 1e-9 - 1.7e9 - 1e-6  # the last chunk is read
+        assert t[0] * 1e9 + 1.7e18 > c.message_end_time  # the first chunk is the one skipped
+
+
+def test_a_crc_mismatch_inside_an_uncompressed_chunk_is_skipped(tmp_path, real_logs):
+    raw = b"\x05" + struct.pack("<Q", 3) + b"abc"  # an unknown record type, well framed
+    rec = _chunk_record(raw, len(raw), "", 1_700_000_000 * 10**9)
+    rec = rec[:9 + 24] + struct.pack("<I", zlib.crc32(raw) ^ 1) + rec[9 + 28:]
+    p = tmp_path / "crc.mcap"
+    p.write_bytes(_spliced(real_logs["detumble"], rec))
+    log = read_log(p)
+    with pytest.warns(UserWarning, match="damaged chunk"):
+        assert log.count("/dual_arm/state") == read_log(real_logs["detumble"]).count("/dual_arm/state")

@@ -1,0 +1,76 @@
+"""Signals and stalls (issue 12). SIGINT/SIGTERM/SIGHUP during a run and a hung disk are in
+tests/test_log.py (exit 130, a complete file, Ctrl-C within ~1 s whatever the disk does);
+here: interrupts during start-up, bursts of SIGTERM, and what a stalled writer reports."""
+from __future__ import annotations
+
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from _hostile import ENV, assert_one_line, tsrsim_process
+from tsrsim.io.log import read_log
+
+
+@pytest.mark.parametrize("burst", [("SIGINT",), ("SIGTERM",) * 5, ("SIGHUP",)], ids=["ctrl_c", "sigterm_burst", "sighup"])
+def test_an_interrupt_during_start_up_is_exit_130_one_line(tmp_path, burst):
+    proc = tsrsim_process("run", "detumble", "--duration", "1", "--out", tmp_path / "x.mcap", "--quiet")
+    time.sleep(1.0)  # inside the imports and the model build (several seconds)
+    for name in burst:
+        proc.send_signal(getattr(signal, name))
+        time.sleep(0.01)
+    _, err = proc.communicate(timeout=120)
+    assert proc.returncode == 130, err
+    assert_one_line(err)
+    assert "interrupted" in err
+
+
+def test_a_sigterm_burst_during_a_run_leaves_a_complete_file(tmp_path):
+    out = tmp_path / "long.mcap"
+    proc = tsrsim_process("run", "detumble", "--duration", "3000", "--out", out, "--quiet")
+    partial = Path(str(out) + ".partial")
+    deadline = time.monotonic() + 120
+    while not (partial.exists() and partial.stat().st_size > 300_000) and time.monotonic() < deadline:
+        time.sleep(0.05)
+    for _ in range(10):
+        proc.send_signal(signal.SIGTERM)
+        time.sleep(0.005)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "interrupted" in err
+    assert not read_log(out).truncated
+
+
+_STALL = """
+import sys, threading
+import tsrsim.io.log as L
+real, calls = L._write, [0]
+def write(f, data):
+    calls[0] += 1
+    if calls[0] > 3:
+        print("stalled", flush=True)
+        threading.Event().wait()
+    real(f, data)
+L._write = write
+from tsrsim.cli import main
+sys.exit(main(["run", "detumble", "--duration", "3000", "--out", sys.argv[1], "--quiet"]))
+"""
+
+
+def test_a_stalled_writer_is_left_within_a_second_and_says_what_was_not_written(tmp_path):
+    out = tmp_path / "s.mcap"
+    out.write_bytes(b"previous")
+    proc = subprocess.Popen([sys.executable, "-c", _STALL, str(out)], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV)
+    assert proc.stdout.readline().strip() == "stalled"
+    time.sleep(1.0)
+    t0 = time.monotonic()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=30)
+    assert time.monotonic() - t0 < 3.0
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "could not be completed" in err and ".partial" in err
+    assert out.read_bytes() == b"previous"
