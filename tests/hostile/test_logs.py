@@ -9,10 +9,11 @@ import tracemalloc
 import zlib
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from _hostile import assert_one_line
-from tsrsim.io.log import MAX_CHUNK_BYTES, LogWriter, read_log
+from tsrsim.io.log import MAX_CHUNK_BYTES, RUN_EPOCH_NS, LogWriter, read_log
 
 
 def _copy_header(src, dst: Path, *, attachments=None, channels=()):
@@ -24,10 +25,11 @@ def _copy_header(src, dst: Path, *, attachments=None, channels=()):
             w.add_metadata(name, data)
         for name, data in {**log.attachments, **(attachments or {})}.items():
             w.add_attachment(name, data, log.attachment_media_types.get(name, "application/octet-stream"))
-        for topic, messages in channels:
-            cid = w.channel(topic, "hostile.Wrong", {"type": "object"})
-            for i, m in enumerate(messages):
-                w.write(cid, i * 5_000_000, m)
+        ids = [w.channel(topic, "hostile.Wrong", {"type": "object"}) for topic, _ in channels]
+        for i in range(max((len(m) for _, m in channels), default=0)):
+            for cid, (_, messages) in zip(ids, channels):
+                if i < len(messages):
+                    w.write(cid, i * 5_000_000, messages[i])
     return dst
 
 
@@ -87,15 +89,16 @@ def test_a_chunk_inflating_to_200_MB_is_skipped_in_bounded_memory(tmp_path, cli,
     full = read_log(real_logs["detumble"]).load("/dual_arm/state")
     tracemalloc.start()
     t0 = time.perf_counter()
-    log = read_log(p)
     with pytest.warns(UserWarning, match="damaged chunk"):
+        log = read_log(p)
         got = log.load("/dual_arm/state")
     elapsed = time.perf_counter() - t0
     _, peak = tracemalloc.get_traced_memory()
     tracemalloc.stop()
     assert peak < 50e6 and elapsed < 10, (peak, elapsed)
     assert got == full  # every real chunk is read
-    assert log.bad_chunks and size <= MAX_CHUNK_BYTES or "declares" in next(iter(log.bad_chunks.values()))
+    (why,) = log.bad_chunks.values()
+    assert ("declares" in why) if size > MAX_CHUNK_BYTES else ("decompresses to more" in why), why
     code, _, err = cli("summary", p)
     assert code == 0 and "damaged chunk" in err and "Traceback" not in err
 
@@ -107,18 +110,20 @@ def test_one_bad_chunk_does_not_hide_the_later_ones(tmp_path, real_logs):
     with open(real_logs["detumble"], "rb") as f:
         chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert len(chunks) >= 3
-    c = chunks[0]
+    c = chunks[1]  # (the first holds the channel records a file without a summary needs)
     data[c.chunk_start_offset + c.chunk_length - 20] ^= 0xFF
     for name, blob in (("indexed", bytes(data)), ("no_summary", bytes(data[:chunks[-1].chunk_start_offset
                                                                             + chunks[-1].chunk_length]))):
         p = tmp_path / f"{name}.mcap"
         p.write_bytes(blob)
-        log = read_log(p)
         with pytest.warns(UserWarning, match="damaged chunk"):
+            log = read_log(p)
             t, _ = log.series("/dual_arm/state", "q.base_x")
         assert log.truncated and len(log.bad_chunks) == 1
-        assert t[-1] >= chunks[-1].message_end_time * 1e-9 - 1.7e9 - 1e-6  # the last chunk is read
-        assert t[0] * 1e9 + 1.7e18 > c.message_end_time  # the first chunk is the one skipped
+        t_ns = np.round(t * 1e9).astype(np.int64) + RUN_EPOCH_NS
+        assert t_ns[-1] == chunks[-1].message_end_time  # the last chunk is read
+        assert not np.any((t_ns >= c.message_start_time) & (t_ns <= c.message_end_time))  # the bad one skipped
+        assert np.any(t_ns < c.message_start_time)
 
 
 def test_a_crc_mismatch_inside_an_uncompressed_chunk_is_skipped(tmp_path, real_logs):
@@ -127,6 +132,6 @@ def test_a_crc_mismatch_inside_an_uncompressed_chunk_is_skipped(tmp_path, real_l
     rec = rec[:9 + 24] + struct.pack("<I", zlib.crc32(raw) ^ 1) + rec[9 + 28:]
     p = tmp_path / "crc.mcap"
     p.write_bytes(_spliced(real_logs["detumble"], rec))
-    log = read_log(p)
     with pytest.warns(UserWarning, match="damaged chunk"):
+        log = read_log(p)
         assert log.count("/dual_arm/state") == read_log(real_logs["detumble"]).count("/dual_arm/state")
