@@ -1,6 +1,19 @@
 """``python -m tsrsim`` is the ``tsrsim`` command."""
+import signal
 import sys
 
-from tsrsim.cli import main
+
+def _interrupted(signum, frame):  # (until tsrsim.cli.main installs its own)
+    raise KeyboardInterrupt
+
+
+for _name in ("SIGTERM", "SIGHUP"):
+    if hasattr(signal, _name):
+        signal.signal(getattr(signal, _name), _interrupted)
+try:
+    from tsrsim.cli import main
+except KeyboardInterrupt:  # Ctrl-C / SIGTERM during the first imports: one line, exit 130
+    print("tsrsim: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 sys.exit(main())

@@ -370,15 +370,22 @@ def _one_line(exc: BaseException) -> str:
 def main(argv=None) -> int:
     import threading
 
+    import signal
+
     main_thread = threading.current_thread() is threading.main_thread()
     previous = _interrupt_handlers() if main_thread else {}
+    code = EXIT_INTERRUPTED
     try:
-        return _main(argv)
+        code = _main(argv)
+        return code
     finally:
-        import signal
-
         for sig, handler in previous.items():
-            signal.signal(sig, signal.SIG_DFL if handler is None else handler)
+            # Interrupted: the rest of a burst of signals is ignored (the process is ending; a
+            # default action now would turn exit 130 into 143 or a traceback).
+            restored = signal.SIG_DFL if handler is None else handler
+            signal.signal(sig, signal.SIG_IGN if code == EXIT_INTERRUPTED else restored)
+        if main_thread and code == EXIT_INTERRUPTED:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
 def _main(argv) -> int:

@@ -875,13 +875,13 @@ class LogWriter:
                 self._flush_chunk()
                 self._writer.finish()
                 self._sink.close()
-            if not self._abandoned:
-                self._output.commit()  # complete: it replaces the target
+                self._output.commit()  # complete: it replaces the target (not after a stall)
+                self._output.release()
         finally:
             self._closed = True
             self._next_flush_ns = -1
-            self._restore_handlers()
             self._output.release()
+            self._restore_handlers()
 
     @property
     def partial_path(self) -> str:
