@@ -69,7 +69,7 @@ def test_a_stale_lock_of_a_killed_run_does_not_block(tmp_path):
     out = tmp_path / "run.mcap"
     Path(str(out) + ".lock").write_text("pid 999999: tsrsim run (killed)\n")  # no flock held
     Path(str(out) + ".partial").write_bytes(b"half a log")
-    with LogWriter(out):
+    with pytest.warns(UserWarning, match="partial log an earlier run"), LogWriter(out):
         pass
     assert not read_log(out).truncated
 

@@ -283,6 +283,11 @@ class _Output:
             self.release()
             raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
         self.file = os.fdopen(fd, "wb", buffering=0)
+        if self.replaced_partial:
+            import warnings
+
+            warnings.warn(f"{self.partial}: replaced the partial log an earlier run on this file left "
+                          f"(it did not finish)", stacklevel=3)
 
     def _lock(self) -> int:
         import fcntl

@@ -57,7 +57,8 @@ class OrbitConfig:
 @dataclass(frozen=True)
 class LogConfig:
     enabled: bool = spec(True, doc="write an MCAP log")
-    path: str | None = spec(None, doc="log file, relative to runs/ (may not leave it); default <scenario>_<controller>.mcap there")
+    path: str | None = spec(None, doc="log file, relative to runs/ (may not leave it); "
+                                      "default <scenario>_<controller>.mcap there")
     frame_rate_hz: float = spec(25.0, doc="rate of foxglove.FrameTransforms messages, Hz (0.001 to 10^6)", ge=1e-3,
                                 le=1e6, ge_why="at least one frame every 1000 s")
     chunk_size_bytes: int = spec(262144, doc="MCAP chunk size, bytes (1 KiB to 64 MiB)", ge=1024, le=64 * 2**20,
