@@ -374,17 +374,18 @@ def main(argv=None) -> int:
 
     main_thread = threading.current_thread() is threading.main_thread()
     previous = _interrupt_handlers() if main_thread else {}
-    code = EXIT_INTERRUPTED
+    code = None
     try:
         code = _main(argv)
         return code
     finally:
+        # The process's own command, interrupted: the rest of a burst of signals is ignored (the
+        # process is ending; a default action now would turn exit 130 into 143 or a traceback).
+        # Called with argv (in-process), the caller's handlers are put back.
+        ending = code == EXIT_INTERRUPTED and argv is None
         for sig, handler in previous.items():
-            # Interrupted: the rest of a burst of signals is ignored (the process is ending; a
-            # default action now would turn exit 130 into 143 or a traceback).
-            restored = signal.SIG_DFL if handler is None else handler
-            signal.signal(sig, signal.SIG_IGN if code == EXIT_INTERRUPTED else restored)
-        if main_thread and code == EXIT_INTERRUPTED:
+            signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
+        if main_thread and ending:
             signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 

@@ -875,6 +875,12 @@ class LogWriter:
         unless the writer stalls (see the module docstring)."""
         if self._closed:
             return
+        if self._previous_handlers:  # (main thread) the handlers may have changed since __init__
+            for sig in _SIGNALS:     # (a caller's context ended): hold the signals here again,
+                current = signal.getsignal(sig)  # and put back what is current afterwards
+                if current != self._on_signal:
+                    self._previous_handlers[sig] = current
+                    signal.signal(sig, self._on_signal)
         try:
             with self._held_signals(deliver=False):
                 self._flush_chunk()
