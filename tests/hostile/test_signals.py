@@ -18,7 +18,7 @@ from tsrsim.io.log import read_log
 @pytest.mark.parametrize("burst", [("SIGINT",), ("SIGTERM",) * 5, ("SIGHUP",)], ids=["ctrl_c", "sigterm_burst", "sighup"])
 def test_an_interrupt_during_start_up_is_exit_130_one_line(tmp_path, burst):
     proc = tsrsim_process("run", "detumble", "--duration", "3000", "--out", tmp_path / "x.mcap", "--quiet")
-    time.sleep(3.0)  # inside the imports and the model build (several seconds on a loaded machine)
+    time.sleep(1.0)  # inside the imports and the model build (about 2 s on an idle machine)
     for name in burst:
         proc.send_signal(getattr(signal, name))
         time.sleep(0.01)

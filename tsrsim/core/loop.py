@@ -224,7 +224,11 @@ class Simulation:
     def _open_log(self, path: Path):
         """Create the log file (a bad path fails here) and write its header."""
         log = self._create_log(path)
-        self._write_header(log)
+        try:
+            self._write_header(log)
+        except BaseException:  # (an interrupt during the header: the file is still finished)
+            log.close()
+            raise
         return log
 
     def _create_log(self, path: Path):
