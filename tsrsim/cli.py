@@ -25,8 +25,27 @@ class _Parser(argparse.ArgumentParser):
 
 
 def _default_log_path(sc) -> Path:
+    from tsrsim.paths import scenario_output_path
+
     # a user's "file.py:Class" / "pkg.mod:Class": the class name only
-    return Path("runs") / f"{sc.name}_{sc.controller.name.rpartition(':')[2]}.mcap"
+    return scenario_output_path(f"{sc.name}_{sc.controller.name.rpartition(':')[2]}.mcap")
+
+
+def _log_path(args, sc) -> Path:
+    """Where the run's log goes: ``--out`` as given, else the scenario's ``log.path`` or the
+    default name, under runs/ (refused if they leave it); never a scenario file of the run,
+    never through a symbolic link, a directory or a device (docs/decisions/0301-output-files.md)."""
+    from tsrsim.paths import check_output_target, scenario_output_path
+    from tsrsim.scenario.loader import scenario_files
+
+    if args.out:
+        out = Path(args.out)
+    elif sc.log.path:
+        out = scenario_output_path(sc.log.path)
+    else:
+        out = _default_log_path(sc)
+    check_output_target(out, inputs=scenario_files(args.scenario))
+    return out
 
 
 def _load(args):
@@ -35,6 +54,19 @@ def _load(args):
 
     return load_scenario(args.scenario, list(args.set or []), controller=getattr(args, "controller", None),
                          duration=getattr(args, "duration", None))
+
+
+def _simulation(args, sc):
+    """The scenario's Simulation. A ValueError while its model is built from a validated
+    scenario (MuJoCo refusing an inertia, a singular mass matrix) is the scenario's: one line,
+    exit 2 (docs/decisions/0303-physical-validation.md)."""
+    from tsrsim.core.loop import Simulation
+    from tsrsim.errors import ScenarioError
+
+    try:
+        return Simulation(sc)
+    except ValueError as exc:
+        raise ScenarioError(str(args.scenario), "", f"not a physical system: {_one_line(exc)}") from None
 
 
 def _progress_bar(duration):
@@ -53,12 +85,13 @@ def _progress_bar(duration):
 
 
 def cmd_run(args) -> int:
-    from tsrsim.core.loop import Simulation
     from tsrsim.analysis.summary import format_table
 
+    from tsrsim.paths import PARTIAL_SUFFIX
+
     sc = _load(args)
-    out = Path(args.out) if args.out else (Path(sc.log.path) if sc.log.path else _default_log_path(sc))
-    sim = Simulation(sc)
+    out = _log_path(args, sc) if sc.log.enabled else None
+    sim = _simulation(args, sc)
     video = None
     if getattr(args, "video", None):
         from tsrsim.render import LiveVideo
@@ -66,7 +99,7 @@ def cmd_run(args) -> int:
         video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
     progress, close = _progress_bar(sc.duration_s)
     try:
-        result = sim.run(out if sc.log.enabled else None, progress=progress)
+        result = sim.run(out, progress=progress)
     finally:
         close()
         if video is not None:
@@ -78,12 +111,22 @@ def cmd_run(args) -> int:
         left_out = f" (without {', '.join(video.skipped_overlays)}: tsrsim render of the log draws them)" \
             if video.skipped_overlays else ""
         print(f"video: {video.out}, {video.frames} frames{left_out}")
-    if result.log_path is not None:
-        print(f"log: {result.log_path}")
-        if not args.quiet:
-            print(format_table(result.summary))
-    if result.status in ("diverged", "failed"):
+    if result.status in ("diverged", "failed"):  # (first: a table of a diverged run cannot hide it)
         print(f"tsrsim: {result.error}", file=sys.stderr)
+    if result.log_path is not None:
+        partial = Path(str(result.log_path) + PARTIAL_SUFFIX)
+        if partial.exists():  # the writer stalled: the log was not completed
+            print(f"tsrsim: the log could not be completed (the disk stopped accepting writes); what "
+                  f"reached it is in {partial}; {result.log_path} is unchanged", file=sys.stderr)
+        else:
+            print(f"log: {result.log_path}")
+            if not args.quiet:
+                try:
+                    print(format_table(result.summary))
+                except (TypeError, ValueError, KeyError, IndexError, OverflowError) as exc:
+                    print(f"tsrsim: warning: no summary table ({type(exc).__name__}: "
+                          f"{str(exc)[:100]}); 'tsrsim summary {result.log_path}' reads the log", file=sys.stderr)
+    if result.status in ("diverged", "failed"):
         return EXIT_SIM
     if result.status == "interrupted":
         print(f"tsrsim: interrupted at t = {result.t_end:.3f} s; the log is complete up to there", file=sys.stderr)
@@ -139,10 +182,9 @@ def cmd_validate(args) -> int:
     if not args.scenario:
         raise TsrsimError("validate: give a SCENARIO (or --keys)")
     sc = _load(args)
-    # Build the simulation too: controller params are validated by the controller.
-    from tsrsim.core.loop import Simulation
-
-    Simulation(sc)
+    # Build the simulation too: controller params are validated by the controller, the
+    # model by MuJoCo (what validate accepts, run can run).
+    _simulation(args, sc)
     print(f"{args.scenario}: valid ({sc.system}, controller {sc.controller.name}, {sc.duration_s:g} s, "
           f"dt {sc.physics.timestep_s:g} s x {sc.substeps} per control period)")
     return EXIT_OK
@@ -310,16 +352,75 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
     print(f"tsrsim: warning: {message}", file=sys.stderr if file is None else file)
 
 
-def main(argv=None) -> int:
-    os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
-    import warnings
+#: Commands that read a log given on the command line: an exception while they interpret
+#: its content is a bad log (exit 2, one line), not a traceback.
+_LOG_READERS = ("summary", "plot", "replay")
 
-    warnings.showwarning = _one_line_warning
-    argv = sys.argv[1:] if argv is None else list(argv)
-    command = _command_of(argv)
-    parser = build_parser(command if command in COMMANDS else "")
-    args = parser.parse_args(argv)
+
+class _Interrupted(KeyboardInterrupt):
+    """SIGTERM / SIGHUP outside a run (start-up, a summary): ends the command like Ctrl-C."""
+
+
+def _interrupt_handlers():
+    """SIGTERM and SIGHUP raise :class:`_Interrupted` once (a burst of signals gives one
+    message and exit 130, not a traceback or exit 143); the previous handlers are returned.
+    A run's own handlers (tsrsim.io.log) take over while it writes a log."""
+    import signal
+
+    fired = []
+
+    def handler(signum, frame):
+        if fired:
+            return  # already stopping
+        fired.append(signum)
+        raise _Interrupted
+
+    previous = {}
+    for name in ("SIGTERM", "SIGHUP"):
+        sig = getattr(signal, name, None)
+        if sig is not None:
+            previous[sig] = signal.signal(sig, handler)
+    return previous
+
+
+def _one_line(exc: BaseException) -> str:
+    text = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+    return text if len(text) <= 300 else text[:297] + "..."
+
+
+def main(argv=None) -> int:
+    import threading
+
+    import signal
+
+    main_thread = threading.current_thread() is threading.main_thread()
+    previous = _interrupt_handlers() if main_thread else {}
+    code = None
     try:
+        code = _main(argv)
+        return code
+    finally:
+        # The process's own command, interrupted: the rest of a burst of signals is ignored (the
+        # process is ending; a default action now would turn exit 130 into 143 or a traceback).
+        # Called with argv (in-process), the caller's handlers are put back.
+        ending = code == EXIT_INTERRUPTED and argv is None
+        for sig, handler in previous.items():
+            signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
+        if main_thread and ending:
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+def _main(argv) -> int:
+    command = None
+    try:
+        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
+        import warnings
+
+        warnings.showwarning = _one_line_warning
+        argv = sys.argv[1:] if argv is None else list(argv)
+        command = _command_of(argv)
+        parser = build_parser(command if command in COMMANDS else "")
+        args = parser.parse_args(argv)
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
         print(f"tsrsim: {exc}", file=sys.stderr)
@@ -329,6 +430,22 @@ def main(argv=None) -> int:
         return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
+    except SystemExit as exc:
+        if isinstance(exc.code, int) and exc.code > 128:  # a Terminated from a run's handler
+            print("tsrsim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
+        raise
+    except OSError as exc:  # a path the OS refuses (an output folder on a read-only disk, ...)
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"tsrsim: {where}{exc.strerror or _one_line(exc)}", file=sys.stderr)
+        return EXIT_INPUT
+    except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        if command not in _LOG_READERS:
+            raise
+        logs = [a for a in (argv or []) if a.endswith(".mcap")]
+        print(f"tsrsim: {', '.join(logs) or 'log'}: content not as a tsrsim log has it "
+              f"({type(exc).__name__}: {_one_line(exc)[:150]})", file=sys.stderr)
+        return EXIT_INPUT
 
 
 if __name__ == "__main__":

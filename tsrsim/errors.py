@@ -20,6 +20,7 @@ class ScenarioError(TsrsimError):
 
     def __init__(self, source: str, key: str, expected: str):
         self.source, self.key, self.expected = source, key, expected
+        key = key if len(key) <= 120 else key[:117] + "..."  # (a hostile key: a short excerpt)
         where = f"{source}: " if source else ""
         keypart = f"key '{key}': " if key else ""
         super().__init__(f"{where}{keypart}{expected}")
@@ -65,3 +66,10 @@ class ControllerError(SimulationError):
         self.controller, self.problem = controller, problem
         super().__init__(t, f"controller {controller!r}", problem)
         Exception.__init__(self, f"controller {controller!r} failed at t = {t:.9g} s: {problem}")
+
+
+class OutputError(TsrsimError):
+    """An output path cannot be written safely: a directory, a device, a symbolic link, outside
+    the output folder, an input of the run, held by another run, or refused by the OS."""
+
+    exit_code = 2

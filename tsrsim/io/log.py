@@ -34,6 +34,7 @@ missing record, ``truncated=True``); :meth:`LogReader.series` builds one field's
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import queue
 import signal
@@ -53,7 +54,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tsrsim.errors import LogError, LogWriteError
+from tsrsim.errors import LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -259,12 +260,88 @@ class _Stalled(Exception):
     """The writer thread made no progress for STALL_TIMEOUT_S after an interrupt."""
 
 
+class _Output:
+    """The file a LogWriter writes (docs/decisions/0301-output-files.md): the bytes go to
+    ``<target>.partial`` beside the target, renamed over it by :meth:`commit` once complete
+    (a previous log survives until then; a killed run leaves the partial file, readable);
+    ``<target>.lock`` is held (``flock``) meanwhile and names the run, so that a second run
+    on the same target is refused at start. Symbolic links are not followed for writing."""
+
+    def __init__(self, target: str):
+        from tsrsim.paths import LOCK_SUFFIX, PARTIAL_SUFFIX, check_output_target
+
+        check_output_target(target)
+        self.target, self.partial, self.lock_path = target, target + PARTIAL_SUFFIX, target + LOCK_SUFFIX
+        self._lock_fd = self._lock()
+        try:
+            self.replaced_partial = os.path.lexists(self.partial)
+            if self.replaced_partial:  # left by a run that did not finish; we hold the lock
+                os.unlink(self.partial)
+            fd = os.open(self.partial, os.O_WRONLY | os.O_CREAT | os.O_EXCL | getattr(os, "O_NOFOLLOW", 0)
+                         | getattr(os, "O_CLOEXEC", 0), 0o644)
+        except OSError as exc:
+            self.release()
+            raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
+        self.file = os.fdopen(fd, "wb", buffering=0)
+        if self.replaced_partial:
+            import warnings
+
+            warnings.warn(f"{self.partial}: replaced the partial log an earlier run on this file left "
+                          f"(it did not finish)", stacklevel=3)
+
+    def _lock(self) -> int:
+        import fcntl
+        import sys
+
+        for _ in range(10):
+            try:
+                fd = os.open(self.lock_path, os.O_RDWR | os.O_CREAT | getattr(os, "O_NOFOLLOW", 0)
+                             | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except OSError:
+                holder = os.pread(fd, 300, 0).decode("utf-8", "replace").strip() or "another run"
+                os.close(fd)
+                raise OutputError(f"{self.target}: is being written by another run ({holder}); wait for "
+                                  f"it to end or give another --out") from None
+            try:
+                same = os.fstat(fd).st_ino == os.stat(self.lock_path).st_ino
+            except FileNotFoundError:
+                same = False
+            if not same:  # the holder removed the file between our open and our lock: again
+                os.close(fd)
+                continue
+            os.ftruncate(fd, 0)
+            command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
+            os.pwrite(fd, f"pid {os.getpid()}: {command}\n".encode(), 0)
+            return fd
+        raise OutputError(f"{self.target}: cannot lock {self.lock_path} (it keeps being replaced)")
+
+    def commit(self) -> None:
+        """The complete log replaces the target (atomically)."""
+        os.replace(self.partial, self.target)
+
+    def release(self) -> None:
+        if self._lock_fd is not None:
+            with contextlib.suppress(OSError):
+                os.unlink(self.lock_path)
+            os.close(self._lock_fd)
+            self._lock_fd = None
+
+
+_DISK_FULL = {getattr(errno, n) for n in ("ENOSPC", "EDQUOT") if hasattr(errno, n)}
+
+
 class _Sink:
     """The stream the mcap Writer writes to: bytes are buffered here and handed, one block per
     :meth:`flush`, to a writer thread through a bounded queue (back-pressure)."""
 
-    def __init__(self, path: str, give_up, max_blocks: int = 64):
-        self._file = open(path, "wb", buffering=0)  # a bad path fails here, in the caller
+    def __init__(self, path, give_up, max_blocks: int = 64):
+        # a path, or an open raw file (an _Output's); a bad path fails here, in the caller
+        self._file = path if hasattr(path, "write") else open(path, "wb", buffering=0)
+        self.name = str(getattr(path, "name", "log")) if hasattr(path, "write") else os.fspath(path)
         self._buf = bytearray()
         self._pos = 0
         self._queue: queue.Queue = queue.Queue(max_blocks)
@@ -295,7 +372,10 @@ class _Sink:
 
     def _check(self) -> None:
         if self.error is not None:
-            raise LogWriteError(f"{self._file.name}: writing the log failed: {self.error}")
+            if isinstance(self.error, OSError) and self.error.errno in _DISK_FULL:
+                raise LogWriteError(f"{self.name}: disk full: the log holds every chunk that fitted "
+                                    f"(readable as it is)")
+            raise LogWriteError(f"{self.name}: writing the log failed: {self.error}")
 
     def flush(self) -> None:
         self._check()
@@ -449,7 +529,9 @@ class LogWriter:
     """Writes one MCAP log (see the module docstring).
 
     Args:
-      path: output file (created or truncated).
+      path: output file: written as ``<path>.partial`` and renamed to ``path`` by :meth:`close`
+        (a previous file survives until then); ``<path>.lock`` refuses a second writer
+        (:class:`~tsrsim.errors.OutputError`).
       chunk_size: uncompressed bytes above which the open chunk is closed.
       compression: ``"lz4"`` (default: measured cheaper than zstd for these records,
         docs/decisions/0202-log-writer.md), ``"zstd"`` or ``""``.
@@ -475,7 +557,13 @@ class LogWriter:
         self._critical = False
         self._abandoned = False
         self._closed = False
-        self._sink = _Sink(self.path, lambda: self._signalled)
+        self._output = _Output(self.path)
+        try:
+            self._sink = _Sink(self._output.file, lambda: self._signalled)
+            self._sink.name = self._output.partial
+        except BaseException:
+            self._output.release()
+            raise
         self._writer = Writer(self._sink, chunk_size=2**62, compression=comp[compression])
         self._chunk = _BlockChunk()
         self._writer._Writer__chunk_builder = self._chunk  # see the module docstring
@@ -787,15 +875,29 @@ class LogWriter:
         unless the writer stalls (see the module docstring)."""
         if self._closed:
             return
+        if self._previous_handlers:  # (main thread) the handlers may have changed since __init__
+            for sig in _SIGNALS:     # (a caller's context ended): hold the signals here again,
+                current = signal.getsignal(sig)  # and put back what is current afterwards
+                if current != self._on_signal:
+                    self._previous_handlers[sig] = current
+                    signal.signal(sig, self._on_signal)
         try:
             with self._held_signals(deliver=False):
                 self._flush_chunk()
                 self._writer.finish()
                 self._sink.close()
+                self._output.commit()  # complete: it replaces the target (not after a stall)
+                self._output.release()
         finally:
             self._closed = True
             self._next_flush_ns = -1
+            self._output.release()
             self._restore_handlers()
+
+    @property
+    def partial_path(self) -> str:
+        """Where the log is while it is written (and stays if the run did not complete it)."""
+        return self._output.partial
 
     @property
     def abandoned(self) -> bool:
@@ -824,6 +926,60 @@ try:
     _DAMAGE = (*_DAMAGE, zstandard.ZstdError)
 except ImportError:  # pragma: no cover
     pass
+
+
+MAX_CHUNK_BYTES = 128 * 2**20
+"""The largest decompressed chunk the reader accepts (twice the largest chunk a scenario may
+ask for): a chunk declaring more, or inflating beyond what it declares, is a bad chunk,
+skipped and reported (docs/decisions/0304-hostile-logs.md)."""
+
+
+class _BadChunk(Exception):
+    pass
+
+
+def _inflate(chunk: Chunk) -> bytes:
+    """The chunk's records, decompressed to at most its declared size (itself at most
+    MAX_CHUNK_BYTES): memory is bounded whatever the compressed bytes expand to."""
+    size = chunk.uncompressed_size
+    if size > MAX_CHUNK_BYTES:
+        raise _BadChunk(f"declares {size} bytes decompressed (at most {MAX_CHUNK_BYTES} are read)")
+    if chunk.compression == "lz4":
+        import lz4.frame
+
+        data = lz4.frame.LZ4FrameDecompressor().decompress(chunk.data, max_length=size + 1)
+    elif chunk.compression == "zstd":
+        import io
+
+        with zstandard.ZstdDecompressor().stream_reader(io.BytesIO(chunk.data)) as reader:
+            data = reader.read(size + 1)
+    elif chunk.compression == "":
+        data = chunk.data
+    else:
+        raise _BadChunk(f"compression {chunk.compression[:20]!r} is not lz4, zstd or none")
+    if len(data) != size:
+        raise _BadChunk(f"decompresses to {'more' if len(data) > size else len(data)} bytes, "
+                        f"not the {size} it declares")
+    return data
+
+
+def _chunk_records(chunk: Chunk) -> list:
+    """The records of ``chunk`` (bounded decompression, CRC checked); _BadChunk if damaged."""
+    import dataclasses
+
+    try:
+        raw = _inflate(chunk)
+        return breakup_chunk(dataclasses.replace(chunk, compression="", data=raw), validate_crc=True)
+    except _BadChunk:
+        raise
+    except (*_DAMAGE, MemoryError) as exc:
+        raise _BadChunk(f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__) from None
+
+
+class _FieldError(LogError, KeyError):
+    """A topic or field a log does not have (a KeyError as before, and a LogError: one line)."""
+
+    __str__ = Exception.__str__
 
 
 def _read_varint(data, pos: int) -> tuple[int, int]:
@@ -1015,6 +1171,7 @@ class LogReader:
         self.topics: dict[str, str] = {}  # topic -> schema name
         self.truncated = False
         self.truncation_reason = ""
+        self.bad_chunks: dict[int, str] = {}  # file offset -> why it was skipped
         self._schemas: dict[int, Schema] = {}
         self._channels: dict[int, Channel] = {}
         self._decoders: dict[int, _Decoder] = {}
@@ -1095,10 +1252,33 @@ class LogReader:
             raise LogError(f"{self.path}: log ends before its first complete message "
                            f"(truncated or damaged: {self.truncation_reason})")
 
+    def _skip_chunk(self, offset: int, why: str) -> None:
+        """A damaged chunk is skipped and reported; the records after it are read."""
+        import warnings
+
+        if offset not in self.bad_chunks:
+            self.bad_chunks[offset] = why
+            warnings.warn(f"{self.path}: damaged chunk at byte {offset} skipped ({why[:120]}); "
+                          f"the rest of the log is read", stacklevel=3)
+        self.truncated = True
+        self.truncation_reason = self.truncation_reason or f"damaged chunk at byte {offset}: {why[:200]}"
+
     def _linear_records(self, f):
         f.seek(0)
         try:
-            yield from StreamReader(f, validate_crcs=True).records
+            reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=MAX_CHUNK_BYTES)
+            where = f.tell()
+            for record in reader.records:
+                if isinstance(record, Chunk):
+                    try:
+                        records = _chunk_records(record)
+                    except _BadChunk as exc:
+                        self._skip_chunk(where, str(exc))
+                        records = ()
+                    yield from records
+                else:
+                    yield record
+                where = f.tell()
         except _DAMAGE as exc:
             self.truncated = True
             self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
@@ -1111,18 +1291,23 @@ class LogReader:
             if self._indexed:
                 # Chunk by chunk in file order (mcap's SeekingReader.iter_messages without
                 # log-time order decompresses every chunk before it yields a message).
-                try:
-                    for index in self._chunk_indexes:
-                        if wanted is not None and not wanted & index.message_index_offsets.keys():
-                            continue
+                for index in self._chunk_indexes:
+                    if wanted is not None and not wanted & index.message_index_offsets.keys():
+                        continue
+                    try:  # one damaged chunk is skipped (and reported); the others are read
                         f.seek(index.chunk_start_offset + 1 + 8)
                         chunk = Chunk.read(ReadDataStream(f))
-                        for record in breakup_chunk(chunk, validate_crc=True):
-                            if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                                yield self._channels[record.channel_id], record
-                except _DAMAGE as exc:
-                    self.truncated = True
-                    self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                        records = _chunk_records(chunk)
+                        undefined = [r.channel_id for r in records
+                                     if isinstance(r, Message) and r.channel_id not in self._channels]
+                        if undefined:
+                            raise _BadChunk(f"message on undefined channel id {undefined[0]}")
+                    except (_BadChunk, *_DAMAGE, OSError) as exc:
+                        self._skip_chunk(index.chunk_start_offset, str(exc) or type(exc).__name__)
+                        continue
+                    for record in records:
+                        if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
+                            yield self._channels[record.channel_id], record
                 return
             for record in self._linear_records(f):
                 if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
@@ -1192,7 +1377,7 @@ class LogReader:
     def columns(self, topic: str, keys: list[str]) -> tuple[np.ndarray, list[np.ndarray]]:
         """``(t_s, [values of each key])`` in one pass over ``topic`` (see :meth:`series`)."""
         if topic not in self.topics:
-            raise KeyError(f"{self.path}: no topic {topic!r}; topics: {sorted(self.topics)}")
+            raise _FieldError(f"{self.path}: no topic {topic!r}; topics: {sorted(self.topics)}")
         paths = [k.split(".") for k in keys]
         times: list[int] = []
         values: list[list] = [[] for _ in keys]  # the general path: one value per message
@@ -1237,8 +1422,8 @@ class LogReader:
                     for part in parts:
                         value = value[int(part)] if isinstance(value, list) else value[part]
                 except (KeyError, IndexError, ValueError, TypeError):
-                    raise KeyError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s "
-                                   f"has no field {keys[i]!r}") from None
+                    raise _FieldError(f"{self.path}: {topic} message at t = {t_ns * 1e-9:.9g} s "
+                                      f"has no field {keys[i]!r}") from None
                 values[i].append(value)
             times.append(t_ns)
         drain()
