@@ -7,9 +7,12 @@ numba. Every function here is compiled once and cached on disk (numba ``cache=Tr
 * the callback finds the dispatch table through an external symbol that the JIT linker
   resolves when the cached code is loaded (``llvmlite.binding.add_symbol``), so its machine
   code holds no address of this process;
-* it calls ``tsrsim.systems.tsr.contact._analytic_kernel``, whose code the cached callback embeds; numba
-  re-validates a cache entry against this file only, so the entry is keyed on a hash of
-  contact.py too (a closure variable of the callback is part of numba's cache key).
+* two builds of it: without contact (orbital forces and loads only), and with the analytic
+  contact ``tsrsim.systems.tsr.contact._analytic_kernel``, whose code that build embeds (numba
+  re-validates a cache entry against this file only, so its entry is keyed on a hash of
+  contact.py too: a closure variable of the callback is part of numba's cache key). A run
+  without analytic contact never compiles or loads the contact code; the build with contact
+  serves every registered simulation, with contact or not.
 """
 from __future__ import annotations
 
@@ -24,7 +27,6 @@ from llvmlite import ir as _ir
 from numba import carray, cfunc, types
 from numba.extending import intrinsic
 
-from tsrsim.systems.tsr.contact import _OUT_COLS, _analytic_kernel
 
 # ---------------------------------------------------------------------------------------
 # The dispatch table. Row 0 is the header: [0] the byte offset of ``xipos`` in ``mjData``,
@@ -182,7 +184,12 @@ def _table(typingctx):
     return types.voidptr(), codegen
 
 
-def _build(fingerprint: int):
+def _build(fingerprint: int, contact: bool):
+    if contact:
+        from tsrsim.systems.tsr.contact import _OUT_COLS, _analytic_kernel
+    else:  # never called (the CONTACT column is 0 in every row this build serves)
+        _OUT_COLS, _analytic_kernel = 13, _no_contact
+
     @cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
     def passive(m, d):  # pragma: no cover - native
         if fingerprint == 0:  # (never: the hash of the sources this code embeds, for the cache key)
@@ -209,7 +216,7 @@ def _build(fingerprint: int):
                 wrench[b, k] = loads[b, k]
         _orbital_kernel(carray(_ptr(row[CONSTS]), (5,), np.float64), carray(_ptr(row[BODIES]), (nb, 6), np.float64),
                         xipos, carray(_ptr(row[XIMAT]), (nb, 9), np.float64), cvel, subtree_com, wrench)
-        if row[CONTACT] != 0:  # analytic contact, evaluated at this stage's state
+        if contact and row[CONTACT] != 0:  # analytic contact, evaluated at this stage's state
             npl, ng = row[NPLACE], row[NGEOM]
             contrib = carray(_ptr(row[CONTRIB]), (nb, 6), np.float64)
             _analytic_kernel(
@@ -230,6 +237,12 @@ def _build(fingerprint: int):
     return passive
 
 
+@numba.njit(cache=True)
+def _no_contact(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib):  # pragma: no cover
+    """Stands for the contact kernel in the build without contact (its branch is dead code)."""
+    return
+
+
 def _fingerprint() -> int:
     """Hash of the other source files whose code the compiled callback embeds."""
     import tsrsim.systems.tsr.contact
@@ -238,14 +251,19 @@ def _fingerprint() -> int:
     return int.from_bytes(digest[:7], "little") | 1
 
 
-_native = None  # (cfunc, ctypes pointer), built on first use
+_native = {}  # contact (bool) -> (cfunc, ctypes pointer), built on first use
 
 
-def passive_callback():
-    """The native callback as a ctypes function pointer (for ``mujoco.set_mjcb_passive``)."""
-    global _native
-    if _native is None:
-        fn = _build(_fingerprint())  # compiled here, or loaded from the disk cache
+def passive_callback(contact: bool = False):
+    """The native callback as a ctypes function pointer (for ``mujoco.set_mjcb_passive``);
+    ``contact``: the build that also evaluates the analytic contact of the rows that have one."""
+    if contact not in _native:
+        fn = _build(_fingerprint() if contact else 1, contact)  # compiled here, or loaded from the disk cache
         pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(fn.address)
-        _native = (fn, pointer)
-    return _native[1]
+        _native[contact] = (fn, pointer)
+    return _native[contact][1]
+
+
+def installed(current) -> bool:
+    """Whether ``current`` (``mujoco.get_mjcb_passive()``) is one of this module's builds."""
+    return current is not None and any(current is p for _, p in _native.values())

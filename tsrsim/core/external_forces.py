@@ -181,7 +181,7 @@ def _register(arrays: dict[int, int | np.ndarray], key: int) -> int:
     k = _kernels()
     table = k.TABLE
     with _lock:
-        _install(k)
+        _install(k, bool(arrays.get(k.CONTACT, 0)))
         free = np.flatnonzero(table[1:, k.KEY] == 0)
         if not free.size:
             raise RuntimeError(f"more than {k.CAPACITY} simulations with external forces at once")
@@ -205,20 +205,23 @@ def _unregister(r: int) -> None:
         used = np.flatnonzero(k.TABLE[1:, k.KEY])
         k.TABLE[0, 1] = int(used[-1]) + 2 if used.size else 1
         _active -= 1
-        if _active == 0 and mujoco.get_mjcb_passive() is k.passive_callback():
+        if _active == 0 and k.installed(mujoco.get_mjcb_passive()):
             mujoco.set_mjcb_passive(None)
 
 
-def _install(k) -> None:
-    """Install the native callback (under ``_lock``); check the mjData layout once."""
+def _install(k, contact: bool) -> None:
+    """Install the native callback (under ``_lock``): the build with contact once a row needs
+    it (it serves the rows without contact too; a step under way in another thread finishes
+    with the build it started with, which serves its own row); check the mjData layout once."""
     global _checked
-    callback = k.passive_callback()
     current = mujoco.get_mjcb_passive()
-    if current is callback:
-        return
-    if current is not None:
+    if k.installed(current):
+        if not contact or current is k.passive_callback(True):
+            return  # the installed build serves this row
+    elif current is not None:
         raise RuntimeError("another passive-force callback is installed: tsrsim's external forces need "
                            "mjcb_passive")
+    callback = k.passive_callback(contact)
     k.TABLE[0, 0] = _xipos_offset()
     k.TABLE[0, 1] = max(int(k.TABLE[0, 1]), 1)
     mujoco.set_mjcb_passive(callback)

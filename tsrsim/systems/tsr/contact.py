@@ -195,7 +195,7 @@ def _reference_point(model, data, site_id: int, reference_point_O) -> np.ndarray
 # ---------------------------------------------------------------------------------------
 # Geometry kernels
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _clamp01(x):
     return 0.0 if x < 0.0 else (1.0 if x > 1.0 else x)
 
@@ -257,7 +257,7 @@ def closest_points_segments(p0, p1, q0, q1) -> tuple[np.ndarray, np.ndarray, flo
     return pp, pq, s, t, float(np.linalg.norm(pq - pp))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _clip(lo, hi, g0, g1, bound):
     """Restrict [lo, hi] to where g0 + (g1 - g0) lam <= bound (Liang-Barsky step)."""
     dg = g1 - g0
@@ -272,7 +272,7 @@ def _clip(lo, hi, g0, g1, bound):
 _TIE_M = 1e-12  # m: signed distances this close count as equal (round-off)
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True)
 def _box_sdf(w1, w2, wn, e1, e2, thick):
     """Signed distance of the point (w1, w2, wn) (face frame) to the palm block and its unit
     gradient (g1, g2, gn); ``front`` is True where the nearest feature is the front face.
@@ -307,73 +307,77 @@ def _segment_box_min(u10, u11, u20, u21, sd0, sd1, e1, e2, thick, lo, hi):  # pr
     square root of a convex piecewise quadratic whose pieces end where the axis crosses one
     of the block's six face planes, and inside it the maximum of six linear functions; its
     minimum is therefore at an end, at a crossing, at a piece's stationary point, or (inside)
-    where two of the linear functions are equal. Every such candidate is evaluated.
-    Returns (f, lam, g1, g2, gn, front) at the minimiser (the first one on ties).
+    where two of the linear functions are equal. Every such candidate is evaluated, in that
+    order. Returns (f, lam, g1, g2, gn, front) at the minimiser (the first one on ties).
+
+    Scalar code on homogeneous tuples (no arrays, no sort: the pieces are visited in
+    ascending order by finding each next break point): numba compiles it quickly.
     """
     d1, d2, dn = u11 - u10, u21 - u20, sd1 - sd0
     # the six face functions, a + b lam (inside: f = max of them)
-    a = np.array([u10 - e1, -u10 - e1, u20 - e2, -u20 - e2, sd0, -thick - sd0])
-    b = np.array([d1, -d1, d2, -d2, dn, -dn])
-    wa = np.array([u10, u20, sd0])
-    wb = np.array([d1, d2, dn])
-    wu = np.array([e1, e2, 0.0])
-    wl = np.array([-e1, -e2, -thick])
-    cand = np.empty(2 + 6 + 15 + 2 * 7)
-    nc = 0
-    cand[nc] = lo
-    cand[nc + 1] = hi
-    nc += 2
-    brk = np.empty(8)
-    nb = 0
-    brk[nb] = lo
-    nb += 1
-    for k in range(6):  # crossings of the face planes (a_k + b_k lam = 0)
-        if b[k] != 0.0:
-            lam = -a[k] / b[k]
-            if lo < lam < hi:
-                cand[nc] = lam
-                nc += 1
-                brk[nb] = lam
-                nb += 1
-    for k in range(6):  # inside: where two face functions are equal
-        for j in range(k + 1, 6):
-            db = b[k] - b[j]
-            if db != 0.0:
-                lam = (a[j] - a[k]) / db
-                if lo < lam < hi:
-                    cand[nc] = lam
-                    nc += 1
-    brk[nb] = hi
-    nb += 1
-    brk[:nb] = np.sort(brk[:nb])
-    for p in range(nb - 1):  # outside: the stationary point of each piece's squared distance
-        l0, l1 = brk[p], brk[p + 1]
-        if not l1 > l0:
-            continue
-        mid = 0.5 * (l0 + l1)
-        num, den = 0.0, 0.0
-        cand[nc] = mid  # an interior point of every piece (a line contact's flat minimum)
-        nc += 1
-        for k in range(3):
-            # excess beyond the slab [lower, upper] of this axis on the piece: w - bound
-            w_a, w_b, upper, lower = wa[k], wb[k], wu[k], wl[k]
-            w = w_a + mid * w_b
-            if w > upper:
-                ca = w_a - upper
-            elif w < lower:
-                ca = w_a - lower
-            else:
-                continue
-            num += ca * w_b
-            den += w_b * w_b
-        if den > 0.0:
-            lam = -num / den
-            if l0 < lam < l1:
-                cand[nc] = lam
-                nc += 1
+    a = (u10 - e1, -u10 - e1, u20 - e2, -u20 - e2, sd0, -thick - sd0)
+    b = (d1, -d1, d2, -d2, dn, -dn)
+    wa, wb = (u10, u20, sd0), (d1, d2, dn)
+    wu, wl = (e1, e2, 0.0), (-e1, -e2, -thick)
     best, blam, bg1, bg2, bgn, bfront = np.inf, lo, 0.0, 0.0, 1.0, True
-    for c in range(nc):
-        lam = cand[c]
+    # candidates: the ends, the face-plane crossings (a_k + b_k lam = 0), where two face
+    # functions are equal (pairs k < j in order), then per piece between consecutive break
+    # points (lo, the crossings, hi) an interior point and the stationary point of its
+    # squared distance outside the block
+    cur, l1, piece = lo, lo, False
+    for c in range(2 + 6 + 15 + 1000):
+        if c < 2:
+            lam = lo if c == 0 else hi
+        elif c < 8:
+            k = c - 2
+            if b[k] == 0.0:
+                continue
+            lam = -a[k] / b[k]
+            if not lo < lam < hi:
+                continue
+        elif c < 23:
+            q, k = c - 8, 0
+            while q >= 5 - k:
+                q -= 5 - k
+                k += 1
+            j = k + 1 + q
+            db = b[k] - b[j]
+            if db == 0.0:
+                continue
+            lam = (a[j] - a[k]) / db
+            if not lo < lam < hi:
+                continue
+        elif not piece:  # the next piece [cur, l1]: l1 the least break point above cur
+            if not cur < hi:
+                break
+            l1 = hi
+            for k in range(6):
+                if b[k] != 0.0:
+                    x = -a[k] / b[k]
+                    if cur < x < l1:
+                        l1 = x
+            lam = 0.5 * (cur + l1)  # an interior point of the piece (a line contact's flat minimum)
+            piece = True
+        else:  # the piece's stationary point, then on to the next piece
+            mid = 0.5 * (cur + l1)
+            num, den = 0.0, 0.0
+            for k in range(3):
+                # excess beyond the slab [lower, upper] of this axis on the piece: w - bound
+                w = wa[k] + mid * wb[k]
+                if w > wu[k]:
+                    ca = wa[k] - wu[k]
+                elif w < wl[k]:
+                    ca = wa[k] - wl[k]
+                else:
+                    continue
+                num += ca * wb[k]
+                den += wb[k] * wb[k]
+            l0, cur, piece = cur, l1, False
+            if not den > 0.0:
+                continue
+            lam = -num / den
+            if not l0 < lam < l1:
+                continue
         f, g1, g2, gn, front = _box_sdf(u10 + lam * d1, u20 + lam * d2, sd0 + lam * dn, e1, e2, thick)
         # the first minimiser; within round-off of a tie, the front face's (a line contact
         # along the face has a flat minimum whose ends lie on the face's edges)
