@@ -9,7 +9,7 @@ directory: what a first run after a fresh install sees); "warm" ones share the c
 first run filled. Targets: ``tsrsim --version`` <= 0.5 s; a warm ``tsrsim run detumble
 --duration 0.1`` <= 1.0 s; its cold run <= 2 s more than a warm one. On a shared machine
 the wall figures carry the others' load: compare the CPU column, and against the bare
-interpreter of the first row.
+interpreter of the first row. The last lines print each target beside its measured figure.
 """
 from __future__ import annotations
 
@@ -71,6 +71,8 @@ def main() -> None:
             ("numba's first use: one cached kernel", [PY, "-c", _FIRST_KERNEL], False),
             ("... and then the orbital passive callback", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback()"],
              False),
+            ("... its build with the analytic contact", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback(True)"],
+             False),
             ("tsrsim run detumble --duration 0.1", tsrsim + ["run", "detumble", "--duration", "0.1", "--out", log],
              False),
             ("tsrsim run vbar_capture --duration 0.1", tsrsim + ["run", "vbar_capture", "--duration", "0.1",
@@ -78,6 +80,7 @@ def main() -> None:
         ]
         if not args.skip_cold:
             rows += [(name, cmd, True) for name, cmd, _ in rows[6:]]
+        version, detumble = "tsrsim --version", "tsrsim run detumble --duration 0.1"
         print(f"{'command':<46} {'cache':<5} {'wall min':>9} {'wall med':>9} {'cpu min':>8} {'cpu med':>8}")
         medians = {}
         for name, cmd, cold in rows:
@@ -89,6 +92,15 @@ def main() -> None:
             for name, _, _ in rows[6:]:
                 print(f"first run after install, cpu median, cold - warm: {name}: "
                       f"{medians[(name, True)] - medians[(name, False)]:+.3f} s")
+        print(f"load average at the end: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
+        targets = [(f"{version} <= 0.5 s (cpu median)", medians[(version, False)], 0.5),
+                   (f"warm {detumble} <= 1.0 s (cpu median)", medians[(detumble, False)], 1.0)]
+        if not args.skip_cold:
+            for name in (detumble, "tsrsim run vbar_capture --duration 0.1"):
+                targets.append((f"first {name} after install <= warm + 2 s (cpu medians)",
+                                medians[(name, True)] - medians[(name, False)], 2.0))
+        for what, value, bound in targets:
+            print(f"target: {what:<78} measured {value:7.3f} s  {'met' if value <= bound else 'NOT met'}")
 
 
 if __name__ == "__main__":

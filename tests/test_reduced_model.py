@@ -5,7 +5,10 @@ Cartesian kinematics, the CW equations, conservation laws); tolerances are state
 """
 from __future__ import annotations
 
+import importlib.util
 import math
+import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -50,7 +53,12 @@ def cases(seed, n=25, **kw):
 
 @pytest.fixture(scope="module")
 def derivation():
-    derive = pytest.importorskip("tsrsim.systems.tsr.derive_reduced_model")
+    pytest.importorskip("sympy")
+    path = Path(__file__).resolve().parents[1] / "tools" / "derive_reduced_model.py"
+    spec = importlib.util.spec_from_file_location("derive_reduced_model", path)
+    derive = importlib.util.module_from_spec(spec)
+    sys.modules[spec.name] = derive  # its dataclasses look their module up
+    spec.loader.exec_module(derive)
     return derive, derive.derive()
 
 
