@@ -636,3 +636,30 @@ def test_seven_places_both_models_one_format():
     assert max(masses.values()) / min(masses.values()) > 2.0
     stiff = MujocoContact(m, TSR_PLACES, "handle").stiffness_N_m(m)
     assert all(v == pytest.approx(K_G / (2 if n == "front_plane" else 1), rel=1e-12) for n, v in stiff.items())
+
+
+def test_callback_build_with_contact_replaces_the_one_without():
+    """A simulation without contact registered first installs the callback build without
+    contact; a simulation with contact registered next swaps in the build with contact, which
+    serves both: the static press still balances (the contact acts at every stage)."""
+    from tsrsim.core import _external_kernels as k
+
+    delta = -0.002
+    m0, d0, _ = _compiled(_scene(link_y=R_T + R_G + delta, com_offset=(0, 0, 0)))
+    m, d, places = _compiled(_scene(link_y=R_T + R_G + delta, com_offset=(0, 0, 0)))
+    contact = AnalyticContact(m, d, places, "handle", k_g=K_G)
+    d.qfrc_applied[0] = -K_G * abs(delta)
+    d0.qfrc_applied[0] = -K_G * abs(delta)  # no contact here: this one moves
+    plain, with_contact = _no_orbit(m0, d0), _no_orbit(m, d)
+    with_contact.contact = contact
+    with plain:
+        assert mujoco.get_mjcb_passive() is k.passive_callback(False)
+        with with_contact:
+            assert mujoco.get_mjcb_passive() is k.passive_callback(True)
+            for _ in range(200):
+                mujoco.mj_step(m0, d0)
+                mujoco.mj_step(m, d)
+        assert mujoco.get_mjcb_passive() is k.passive_callback(True)
+    assert mujoco.get_mjcb_passive() is None
+    assert abs(d.qpos[0]) < 1e-12 and abs(d.qvel[0]) < 1e-12
+    assert abs(d0.qvel[0]) > 1e-3  # the simulation without contact got no contact force
