@@ -325,7 +325,7 @@ def _segment_box_min(u10, u11, u20, u21, sd0, sd1, e1, e2, thick, lo, hi):  # pr
     # points (lo, the crossings, hi) an interior point and the stationary point of its
     # squared distance outside the block
     cur, l1, piece = lo, lo, False
-    for c in range(2 + 6 + 15 + 1000):
+    for c in range(2 + 6 + 15 + 2 * 7):  # at most 7 pieces (8 break points), two candidates each
         if c < 2:
             lam = lo if c == 0 else hi
         elif c < 8:
