@@ -185,10 +185,13 @@ def _table(typingctx):
 
 
 def _build(fingerprint: int, contact: bool):
+    # The kernel is a global, not a closure variable: numba keys a cache entry on the pickled
+    # closure values, and a pickled dispatcher differs between processes (a miss every time).
+    global _contact_kernel, _contact_cols
     if contact:
         from tsrsim.systems.tsr.contact import _OUT_COLS, _analytic_kernel
-    else:  # never called (the CONTACT column is 0 in every row this build serves)
-        _OUT_COLS, _analytic_kernel = 13, _no_contact
+
+        _contact_kernel, _contact_cols = _analytic_kernel, _OUT_COLS
 
     @cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
     def passive(m, d):  # pragma: no cover - native
@@ -219,10 +222,10 @@ def _build(fingerprint: int, contact: bool):
         if contact and row[CONTACT] != 0:  # analytic contact, evaluated at this stage's state
             npl, ng = row[NPLACE], row[NGEOM]
             contrib = carray(_ptr(row[CONTRIB]), (nb, 6), np.float64)
-            _analytic_kernel(
+            _contact_kernel(
                 carray(_ptr(row[TAB]), (npl, 7), np.int64), carray(_ptr(row[FTAB]), (npl, 19), np.float64),
                 carray(_ptr(row[GEOM_XPOS]), (ng, 3), np.float64), carray(_ptr(row[GEOM_XMAT]), (ng, 9), np.float64),
-                xipos, cvel, subtree_com, carray(_ptr(row[OUT]), (npl, _OUT_COLS), np.float64), contrib,
+                xipos, cvel, subtree_com, carray(_ptr(row[OUT]), (npl, _contact_cols), np.float64), contrib,
             )
             for b in range(nb):
                 for k in range(6):
@@ -239,8 +242,13 @@ def _build(fingerprint: int, contact: bool):
 
 @numba.njit(cache=True)
 def _no_contact(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib):  # pragma: no cover
-    """Stands for the contact kernel in the build without contact (its branch is dead code)."""
+    """Stands for the contact kernel in the build without contact."""
     return
+
+
+# the build without contact calls this (never: its branch is dead); the build with contact
+# compiles against the contact kernel, set by _build
+_contact_kernel, _contact_cols = _no_contact, 13
 
 
 def _fingerprint() -> int:
