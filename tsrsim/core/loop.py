@@ -40,7 +40,7 @@ import numba
 
 import controllers
 from tsrsim import __version__
-from tsrsim.errors import ScenarioError, SimulationError
+from tsrsim.errors import LogError, ScenarioError, SimulationError
 from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
 from tsrsim.io.schemas import CONTROLLER_STATE_SCHEMA
@@ -159,12 +159,8 @@ class RunResult:
 
     @property
     def summary(self) -> dict | None:
-        """The run's metrics: the dict ``tsrsim summary --json`` prints for its log (computed
-        from the log on first use); None for a run without a log."""
-        if self._summary is None and self.log_path is not None:
-            from tsrsim.analysis.summary import summarize
-
-            self._summary = summarize(self.log_path)
+        """The run's metrics: the dict ``tsrsim summary --json`` prints for its log, computed
+        during the run from the records as they were logged; None for a run without a log."""
         return self._summary
 
     @property
@@ -222,10 +218,30 @@ class Simulation:
 
     # -------------------------------------------------------------- logging
     def _open_log(self, path: Path):
-        """Create the log file (a bad path fails here) and write its header."""
+        """Create the log file (a bad path fails here) and write its header; the summary
+        metrics follow its chunks as they are written (tsrsim.analysis.summary)."""
+        from tsrsim.analysis.summary import make_metrics
+
         log = self._create_log(path)
         self._write_header(log)
+        self._metrics = make_metrics(log.metadata)
+        log.tap(self._metrics.update, self._metrics.wants())
         return log
+
+    def _close_log(self, log, status: str) -> dict | None:
+        """The run's end (its status) in the log, the log closed; the summary."""
+        from tsrsim.analysis.summary import RUN_END_METADATA, assemble
+
+        writer = log.log
+        try:
+            with contextlib.suppress(ValueError):  # (closed: abandoned after a stall)
+                writer.add_metadata(RUN_END_METADATA, {"status": status})
+        finally:
+            writer.close()
+        try:
+            return assemble(writer.metadata, self._metrics, truncated=writer.abandoned, status=status)
+        except LogError:  # nothing logged to summarise (a bad initial state): as `tsrsim summary`
+            return None
 
     def _create_log(self, path: Path):
         from tsrsim.io.log import LogWriter
@@ -470,10 +486,12 @@ class Simulation:
             status, error = "diverged", exc
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
+        except BaseException:
+            status = "failed"  # (in the log's end record; the exception goes on)
+            raise
         finally:
             _warning_route(None)
-            if log is not None:
-                log.close()
+            summary = self._close_log(log, status) if log is not None else None
         t_end = k * dt_ns / 1e9
         if progress is not None:
             progress(t_end, duration)
@@ -481,7 +499,7 @@ class Simulation:
             scenario=sc, controller=sc.controller.name, status=status,
             t_end=t_end, n_control_steps=k,
             wall_time_s=time.perf_counter() - t0_wall, log_path=Path(log_path) if log_path else None,
-            error=error, states=np.array(states) if states is not None else None,
+            error=error, states=np.array(states) if states is not None else None, _summary=summary,
         )
 
 

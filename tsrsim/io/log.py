@@ -56,7 +56,7 @@ from mcap.writer import CompressionType, Writer
 from tsrsim.errors import LogError, LogWriteError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
-__all__ = ["FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
+__all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
            "STALL_TIMEOUT_S", "Terminated", "install_sigterm_handler", "read_log", "sim_ns"]
 
 RUN_EPOCH_NS: int = 1_700_000_000 * 10**9
@@ -493,6 +493,8 @@ class LogWriter:
         self._t_last_ns = 0
         self._t_flushed_ns = 0  # the latest message time in a closed chunk
         self.messages_written = 0
+        self.metadata: dict[str, dict[str, str]] = {}  # the metadata records written, by name
+        self._taps: list[tuple[Any, set[str] | None]] = []
         self._previous_handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in _SIGNALS:
@@ -552,6 +554,7 @@ class LogWriter:
         with self._held_signals():
             self._writer.add_metadata(name, dict(data))
             self._sink.flush()
+        self.metadata[name] = dict(data)
 
     def add_attachment(self, name: str, data: bytes, media_type: str, t_ns: int = 0) -> None:
         """Attachment ``name`` (bytes, MIME ``media_type``) stamped at simulation time ``t_ns``."""
@@ -647,6 +650,36 @@ class LogWriter:
         self._pending_bytes += g.row_bytes
         if k + 1 == _ROWS or self._pending_bytes > self._chunk_size:
             self._flush_chunk()
+
+    def tap(self, fn, topics: Iterable[str] | None = None) -> None:
+        """Call ``fn(batches)`` with every chunk's messages as it is closed: ``batches`` maps
+        each topic of ``topics`` (None: all) with messages in the chunk to its
+        :class:`Columns` (the arrays are valid during the call only). The reader's
+        :meth:`LogReader.batches` gives the same batches from the file."""
+        self._taps.append((fn, None if topics is None else set(topics)))
+
+    def _tap_batches(self, wanted: set[str] | None) -> dict[str, Columns]:
+        out: dict[str, Columns] = {}
+        topic_of = {cid: topic for topic, cid in self._topics.items()}
+        for g in self._groups:
+            if g is None or not g.k:
+                continue
+            n, c0 = g.k, 0
+            for ch in g.channels:
+                topic, w = topic_of[ch.id], ch.layout.n
+                if wanted is None or topic in wanted:
+                    rows = g.rows[:n, c0:c0 + w]
+                    out[topic] = Columns(topic, g.t_ns[:n], {
+                        ".".join(path): rows[:, c] if scalar else rows[:, c:c + k]
+                        for path, c, k, scalar in ch.layout.cols})
+                c0 += w
+        for ch in self._channels.values():
+            if ch.layout is None and ch.json:
+                topic = topic_of[ch.id]
+                if wanted is None or topic in wanted:
+                    t_ns = np.fromiter((t for t, _ in ch.json), dtype=np.int64, count=len(ch.json))
+                    out[topic] = Columns(topic, t_ns, message_columns([orjson.loads(d) for _, d in ch.json]))
+        return out
 
     def is_fixed(self, channel_id: int) -> bool:
         """Whether the channel takes :meth:`write_row` (a protobuf channel)."""
@@ -763,6 +796,8 @@ class LogWriter:
                 return
             data, offsets, log_times, chans = built
             self._chunk.load(data, offsets, log_times, chans)
+            for fn, wanted in self._taps:
+                fn(self._tap_batches(wanted))
             self._clear_pending()
             st = self._stats
             if st.message_count == 0:
@@ -813,6 +848,89 @@ def _default(obj):
     if isinstance(obj, (np.ndarray, np.generic)):
         return obj.tolist()
     raise TypeError(f"type {type(obj).__name__} is not JSON serialisable")
+
+
+# --------------------------------------------------------------------------- batches
+class Columns:
+    """One topic's messages of one chunk as arrays (what :meth:`LogWriter.tap` and
+    :meth:`LogReader.batches` give).
+
+    ``t_ns``: the messages' simulation times (int64 ns). ``cols``: one array per leaf field,
+    named by its dotted path (``"u.tau_a1"``, ``"P"``); a list field is a 2-D array (one row
+    per message), booleans and strings keep their dtype, JSON nulls among numbers are NaN.
+    ``columns["P.1"]`` indexes a list field's column.
+    """
+
+    __slots__ = ("topic", "t_ns", "cols")
+
+    def __init__(self, topic: str, t_ns: np.ndarray, cols: dict[str, np.ndarray]):
+        self.topic, self.t_ns, self.cols = topic, t_ns, cols
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+    def __contains__(self, key: str) -> bool:
+        try:
+            self[key]
+        except KeyError:
+            return False
+        return True
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        v = self.cols.get(key)
+        if v is not None:
+            return v
+        head, _, idx = key.rpartition(".")
+        a = self.cols.get(head)
+        if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
+            return a[:, int(idx)]
+        raise KeyError(f"{self.topic}: no field {key!r}")
+
+    def names(self, prefix: str) -> list[str]:
+        """The fields directly under dict field ``prefix`` (``names("u")``: the actuators)."""
+        n = len(prefix) + 1
+        return [k[n:] for k in self.cols if k.startswith(prefix + ".") and "." not in k[n:]]
+
+
+def _leaves(msg: dict, prefix: str, out: list) -> list:
+    for k, v in msg.items():
+        if isinstance(v, dict):
+            _leaves(v, f"{prefix}{k}.", out)
+        else:
+            out.append((prefix + k, v))
+    return out
+
+
+def _array(values: list) -> np.ndarray:
+    try:
+        a = np.asarray(values)
+    except ValueError:  # ragged lists
+        a = None
+    if a is None or a.dtype == object:
+        try:
+            return np.asarray(values, dtype=float)  # nulls among numbers: NaN
+        except (TypeError, ValueError):
+            pass
+        a = np.empty(len(values), dtype=object)
+        for i, v in enumerate(values):
+            a[i] = v
+    return a
+
+
+def message_columns(messages: list[dict]) -> dict[str, np.ndarray]:
+    """The leaf fields of decoded messages as arrays (see :class:`Columns`); a field that a
+    message lacks is None there."""
+    cols: dict[str, list] = {}
+    for i, m in enumerate(messages):
+        for key, v in _leaves(m, "", []):
+            lst = cols.get(key)
+            if lst is None:
+                lst = cols[key] = [None] * i
+            lst.append(v)
+        for lst in cols.values():
+            if len(lst) <= i:
+                lst.append(None)
+    return {k: _array(v) for k, v in cols.items()}
 
 
 # --------------------------------------------------------------------------- reader
@@ -1104,8 +1222,13 @@ class LogReader:
             self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
 
     # ------------------------------------------------------------ messages
-    def _raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, Message]]:
-        """(channel, message) in file order (time order for tsrsim logs), one chunk at a time."""
+    def _damaged(self, exc) -> None:
+        self.truncated = True
+        self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+    def _chunks(self, topics: set[str] | None) -> Iterator[list[tuple[Channel, Message]]]:
+        """Per chunk, in file order (time order for tsrsim logs), its (channel, message) pairs
+        of ``topics`` (None: all); one chunk decompressed at a time."""
         wanted = None if topics is None else {cid for cid, c in self._channels.items() if c.topic in topics}
         with self._file() as f:
             if self._indexed:
@@ -1117,20 +1240,80 @@ class LogReader:
                             continue
                         f.seek(index.chunk_start_offset + 1 + 8)
                         chunk = Chunk.read(ReadDataStream(f))
-                        for record in breakup_chunk(chunk, validate_crc=True):
-                            if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                                yield self._channels[record.channel_id], record
+                        yield [(self._channels[r.channel_id], r) for r in breakup_chunk(chunk, validate_crc=True)
+                               if isinstance(r, Message) and (wanted is None or r.channel_id in wanted)]
                 except _DAMAGE as exc:
-                    self.truncated = True
-                    self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+                    self._damaged(exc)
                 return
-            for record in self._linear_records(f):
-                if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                    channel = self._channels.get(record.channel_id)
-                    if channel is None:
-                        raise LogError(f"{self.path}: message at log time {record.log_time} on "
-                                       f"undefined channel id {record.channel_id}")
-                    yield channel, record
+            f.seek(0)
+            loose: list = []  # messages outside chunks
+            try:
+                for record in StreamReader(f, validate_crcs=True, emit_chunks=True).records:
+                    if isinstance(record, Chunk):
+                        records = breakup_chunk(record, validate_crc=True)
+                    elif isinstance(record, Message):
+                        records = [record]
+                    else:
+                        continue
+                    batch = []
+                    for r in records:
+                        if isinstance(r, Message) and (wanted is None or r.channel_id in wanted):
+                            channel = self._channels.get(r.channel_id)
+                            if channel is None:
+                                raise LogError(f"{self.path}: message at log time {r.log_time} on "
+                                               f"undefined channel id {r.channel_id}")
+                            batch.append((channel, r))
+                    if isinstance(record, Message):
+                        loose += batch
+                        if len(loose) >= 4096:
+                            yield loose
+                            loose = []
+                    else:
+                        if loose:
+                            yield loose
+                            loose = []
+                        yield batch
+            except _DAMAGE as exc:
+                self._damaged(exc)
+            if loose:
+                yield loose
+
+    def _raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, Message]]:
+        """(channel, message) in file order (time order for tsrsim logs), one chunk at a time."""
+        for batch in self._chunks(topics):
+            yield from batch
+
+    def batches(self, topics: Iterable[str] | None = None) -> Iterator[dict[str, Columns]]:
+        """Per chunk, in file order, topic -> its messages as :class:`Columns` (the batches a
+        :meth:`LogWriter.tap` was given while the log was written), for ``topics`` (None:
+        all) with messages in the chunk. Memory: one chunk."""
+        for pairs in self._chunks(None if topics is None else set(topics)):
+            per: dict[int, list[Message]] = {}
+            for channel, message in pairs:
+                per.setdefault(channel.id, []).append(message)
+            out = {}
+            for cid, messages in per.items():
+                channel = self._channels[cid]
+                out[channel.topic] = self._batch(channel, messages)
+            if out:
+                yield out
+
+    def _batch(self, channel: Channel, messages: list[Message]) -> Columns:
+        t_ns = np.fromiter((m.log_time for m in messages), dtype=np.int64, count=len(messages)) - RUN_EPOCH_NS
+        if channel.message_encoding == "protobuf":
+            dec = self._decoder(channel)
+            if dec.length is None:
+                self._decode(channel, messages[0])  # learns the layout
+            if all(len(m.data) == dec.length for m in messages):
+                raw = np.frombuffer(b"".join(m.data for m in messages), dtype=np.uint8).reshape(len(messages), -1)
+                cols = {}
+                for path, (off, k) in dec.runs.items():
+                    if k == 1:
+                        cols[".".join(path)] = raw[:, off:off + 8].copy().view("<f8")[:, 0]
+                    else:
+                        cols[".".join(path)] = raw[:, off:off - 8 * k].copy().view("<f8")
+                return Columns(channel.topic, t_ns, cols)
+        return Columns(channel.topic, t_ns, message_columns([self._decode(channel, m) for m in messages]))
 
     def _decoder(self, channel: Channel) -> _Decoder:
         dec = self._decoders.get(channel.id)

@@ -33,8 +33,10 @@ class SystemPlugin:
       config: the frozen dataclass of the block (typed keys with ``spec``).
       system: ``"module:callable"``; ``callable(scenario, model=None)`` builds the System.
       controllers: modules whose import registers the system's control laws.
-      metrics: ``"module:callable"``; ``callable(log) -> dict`` the summary metrics of a log
-        (None: the common metrics only).
+      metrics: ``"module:class"``; ``class(metadata)`` a
+        :class:`tsrsim.analysis.summary.Metrics` subclass computing the summary from the
+        per-step records in batches, live during a run and from a streamed log alike (None:
+        the common metrics only: duration, status, command maxima).
       figures: modules whose import registers the system's figures (``tsrsim plot``).
       results: ``"module:callable"`` adding the system's ``tsrsim results <name>`` command, or None.
     """

@@ -12,6 +12,6 @@ PLUGIN = SystemPlugin(
     config=DualArmConfig,
     system="tsrsim.systems.dual_arm.system:DualArmSystem",
     controllers=("controllers.dual_arm.tde", "controllers.dual_arm.tde_asmc"),
-    metrics="tsrsim.analysis.summary:dual_arm_metrics",
+    metrics="tsrsim.systems.dual_arm.metrics:DualArmMetrics",
     figures=("tsrsim.analysis.plotting",),
 )

@@ -14,6 +14,6 @@ PLUGIN = SystemPlugin(
     config=TSRConfig,
     system="tsrsim.systems.tsr.system:TSRSystem",
     controllers=("controllers.tsr.tc", "controllers.tsr.artc"),
-    metrics="tsrsim.analysis.summary:tsr_metrics",
+    metrics="tsrsim.systems.tsr.metrics:TSRMetrics",
     figures=("tsrsim.systems.tsr.figures",),
 )
