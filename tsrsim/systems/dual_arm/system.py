@@ -198,6 +198,7 @@ class DualArmSystem(SystemBase):
         d.qpos[:], d.qvel[:] = self.initial_qpos_qvel()
         self.theta0 = float(d.qpos[self._theta_adr])
         mujoco.mj_forward(self.model, d)
+        self._forwarded = False
 
     def effective_inertia(self, model: mujoco.MjModel | None = None) -> np.ndarray:
         """Inertia of the 7 controlled coordinates with the free, unforced base translation
@@ -291,16 +292,41 @@ class DualArmSystem(SystemBase):
 
     def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
         m, d = self.model, self.data
-        # Kinematics, CoM quantities, mass matrix and velocities at this state (log_needs_forward).
-        mujoco.mj_kinematics(m, d)
-        mujoco.mj_comPos(m, d)
-        mujoco.mj_crb(m, d)
-        mujoco.mj_comVel(m, d)
+        # The forward pass of the coming physics step, run here (the commands are applied):
+        # the log reads its kinematics, CoM quantities, mass matrix and velocities at this
+        # state, and :meth:`step` integrates from it without repeating it (mj_step's own order).
+        mujoco.mj_forward(m, d)
+        self._forwarded = True
         mujoco.mj_subtreeVel(m, d)
         mujoco.mj_mulM(m, d, self._Mq, d.qvel)
         self._log_args[-1][1] = self.theta0
         _log_kernel(self._log_row, t_ns * 1e-9, command, *self._log_args)
         log.write_group(self._log_group, t_ns, self._log_row)
+
+    _forwarded = False  # log_step ran the coming step's forward pass
+    _INTEGRATE = {int(mujoco.mjtIntegrator.mjINT_EULER): mujoco.mj_Euler,
+                  int(mujoco.mjtIntegrator.mjINT_RK4): lambda m, d: mujoco.mj_RungeKutta(m, d, 4),
+                  int(mujoco.mjtIntegrator.mjINT_IMPLICIT): mujoco.mj_implicit,
+                  int(mujoco.mjtIntegrator.mjINT_IMPLICITFAST): mujoco.mj_implicit}
+
+    def step(self, n: int) -> None:
+        """``n`` physics steps. After :meth:`log_step` the first is mj_step without its forward
+        pass (done there): mj_checkPos, mj_checkVel, mj_checkAcc, then the integrator, which is
+        mj_step's sequence (bit-identical); a state the checks reset is forwarded again."""
+        m, d = self.model, self.data
+        if self._forwarded:
+            self._forwarded = False
+            w = d.warning
+            bad = w[3].number + w[4].number  # mjWARN_BADQPOS, mjWARN_BADQVEL
+            mujoco.mj_checkPos(m, d)
+            mujoco.mj_checkVel(m, d)
+            if w[3].number + w[4].number != bad:  # the data were reset
+                mujoco.mj_forward(m, d)
+            mujoco.mj_checkAcc(m, d)
+            self._INTEGRATE[int(m.opt.integrator)](m, d)
+            n -= 1
+        if n > 0:
+            mujoco.mj_step(m, d, n)
 
     def needs_forward(self, controller) -> bool:
         """Whether the loop must run a forward pass after the physics steps for this system to
