@@ -8,8 +8,7 @@ For each simulated duration D, in a fresh process each:
   during the run, tsrsim.analysis.summary);
 * ``tsrsim summary`` of that log (streamed chunk by chunk);
 
-and the growth of each peak per simulated second between the shortest and the longest
-duration. Peak RSS is the child's ``ru_maxrss`` (``os.wait4``). Targets (issue 11): both
+and the growth of each peak per simulated second between the two longest durations. Peak RSS is the child's ``ru_maxrss`` (``os.wait4``). Targets (issue 11): both
 <= 300 MB at 3000 s of detumble.
 """
 from __future__ import annotations
@@ -58,8 +57,8 @@ def main(argv=None) -> int:
             rows.append((d, run_mb, run_s, sum_mb, sum_s, log.stat().st_size / 1e6))
             print(f"{args.scenario} {d:g} s: run peak RSS {run_mb:7.1f} MB ({run_s:.0f} s wall), "
                   f"summary peak RSS {sum_mb:7.1f} MB ({sum_s:.1f} s wall), log {rows[-1][5]:.1f} MB", flush=True)
-    if len(rows) > 1:
-        (d0, r0, _, s0, _, _), (d1, r1, _, s1, _, _) = rows[0], rows[-1]
+    if len(rows) > 1:  # between the two longest (the shortest may include a first compilation)
+        (d0, r0, _, s0, _, _), (d1, r1, _, s1, _, _) = rows[-2], rows[-1]
         print(f"growth per simulated second ({d0:g} s -> {d1:g} s): run {(r1 - r0) / (d1 - d0) * 1e3:.2f} kB/s, "
               f"summary {(s1 - s0) / (d1 - d0) * 1e3:.2f} kB/s")
     return 0
