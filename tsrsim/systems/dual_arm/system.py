@@ -295,8 +295,11 @@ class DualArmSystem(SystemBase):
         # The forward pass of the coming physics step, run here (the commands are applied):
         # the log reads its kinematics, CoM quantities, mass matrix and velocities at this
         # state, and :meth:`step` integrates from it without repeating it (mj_step's own order).
-        mujoco.mj_forward(m, d)
-        self._forwarded = True
+        # (When the loop ran a forward pass at this state for the measurement, the quantities
+        # read here are already those of this state.)
+        if not self._measure_qacc:
+            mujoco.mj_forward(m, d)
+            self._forwarded = True
         mujoco.mj_subtreeVel(m, d)
         mujoco.mj_mulM(m, d, self._Mq, d.qvel)
         self._log_args[-1][1] = self.theta0
