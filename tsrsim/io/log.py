@@ -35,6 +35,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+from itertools import chain
 import queue
 import signal
 import struct
@@ -901,7 +902,21 @@ def _leaves(msg: dict, prefix: str, out: list) -> list:
     return out
 
 
+_FAST = {float: float, bool: bool}
+
+
 def _array(values: list) -> np.ndarray:
+    first = values[0] if values else None
+    try:  # the common shapes, without numpy's list discovery: numbers, lists of floats
+        kind = _FAST.get(type(first))
+        if kind is float or kind is bool and all(type(v) is bool for v in values):
+            return np.fromiter(values, kind, count=len(values))  # (float: a None or str raises)
+        if type(first) is list and first and type(first[0]) is float:
+            k = len(first)
+            if all(len(v) == k for v in values):
+                return np.fromiter(chain.from_iterable(values), float, count=k * len(values)).reshape(-1, k)
+    except (TypeError, ValueError):  # (a None, a ragged or mixed list: the general path)
+        pass
     try:
         a = np.asarray(values)
     except ValueError:  # ragged lists
@@ -920,6 +935,31 @@ def _array(values: list) -> np.ndarray:
 def message_columns(messages: list[dict]) -> dict[str, np.ndarray]:
     """The leaf fields of decoded messages as arrays (see :class:`Columns`); a field that a
     message lacks is None there."""
+    if not messages:
+        return {}
+    # Messages shaped as the first (tsrsim's every step): one pass per field.
+    first = messages[0]
+    n0 = len(first)
+    if all(len(m) == n0 for m in messages):
+        try:
+            cols = {}
+            for key, _ in _leaves(first, "", []):
+                parts = key.split(".")
+                if len(parts) == 1:
+                    values = [m[key] for m in messages]
+                elif len(parts) == 2:
+                    a, b = parts
+                    values = [m[a][b] for m in messages]
+                else:
+                    values = []
+                    for m in messages:
+                        for p in parts:
+                            m = m[p]
+                        values.append(m)
+                cols[key] = _array(values)
+            return cols
+        except (KeyError, TypeError, IndexError):
+            pass
     cols: dict[str, list] = {}
     for i, m in enumerate(messages):
         for key, v in _leaves(m, "", []):
