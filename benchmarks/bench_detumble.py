@@ -7,7 +7,8 @@
 Prints simulated seconds per wall second of
 
 * the bare loop: ``mj_step`` on the same compiled model, one call per physics step;
-* the full loop: ``Simulation.run`` (controller + orbital forces + measurement + MCAP log);
+* the full loop: ``Simulation.run`` (controller + orbital forces + measurement + MCAP log +
+  the summary metrics computed from the log's chunks as they are written; ``--log off``: none);
 
 and their ratio. Both run in this process, alternately, best of ``--repeat``. Times are CPU
 time (this process plus the log writer process, if any, reaped after each run), so that other
