@@ -36,6 +36,7 @@ from __future__ import annotations
 import contextlib
 import errno
 import os
+from itertools import chain
 import queue
 import signal
 import struct
@@ -57,7 +58,7 @@ from mcap.writer import CompressionType, Writer
 from tsrsim.errors import LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
-__all__ = ["FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
+__all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
            "STALL_TIMEOUT_S", "Terminated", "install_sigterm_handler", "read_log", "sim_ns"]
 
 RUN_EPOCH_NS: int = 1_700_000_000 * 10**9
@@ -581,6 +582,8 @@ class LogWriter:
         self._t_last_ns = 0
         self._t_flushed_ns = 0  # the latest message time in a closed chunk
         self.messages_written = 0
+        self.metadata: dict[str, dict[str, str]] = {}  # the metadata records written, by name
+        self._taps: list[tuple[Any, set[str] | None]] = []
         self._previous_handlers = {}
         if threading.current_thread() is threading.main_thread():
             for sig in _SIGNALS:
@@ -640,6 +643,7 @@ class LogWriter:
         with self._held_signals():
             self._writer.add_metadata(name, dict(data))
             self._sink.flush()
+        self.metadata[name] = dict(data)
 
     def add_attachment(self, name: str, data: bytes, media_type: str, t_ns: int = 0) -> None:
         """Attachment ``name`` (bytes, MIME ``media_type``) stamped at simulation time ``t_ns``."""
@@ -735,6 +739,36 @@ class LogWriter:
         self._pending_bytes += g.row_bytes
         if k + 1 == _ROWS or self._pending_bytes > self._chunk_size:
             self._flush_chunk()
+
+    def tap(self, fn, topics: Iterable[str] | None = None) -> None:
+        """Call ``fn(batches)`` with every chunk's messages as it is closed: ``batches`` maps
+        each topic of ``topics`` (None: all) with messages in the chunk to its
+        :class:`Columns` (the arrays are valid during the call only). The reader's
+        :meth:`LogReader.batches` gives the same batches from the file."""
+        self._taps.append((fn, None if topics is None else set(topics)))
+
+    def _tap_batches(self, wanted: set[str] | None) -> dict[str, Columns]:
+        out: dict[str, Columns] = {}
+        topic_of = {cid: topic for topic, cid in self._topics.items()}
+        for g in self._groups:
+            if g is None or not g.k:
+                continue
+            n, c0 = g.k, 0
+            for ch in g.channels:
+                topic, w = topic_of[ch.id], ch.layout.n
+                if wanted is None or topic in wanted:
+                    rows = g.rows[:n, c0:c0 + w]
+                    out[topic] = Columns(topic, g.t_ns[:n], {
+                        ".".join(path): rows[:, c] if scalar else rows[:, c:c + k]
+                        for path, c, k, scalar in ch.layout.cols})
+                c0 += w
+        for ch in self._channels.values():
+            if ch.layout is None and ch.json:
+                topic = topic_of[ch.id]
+                if wanted is None or topic in wanted:
+                    t_ns = np.fromiter((t for t, _ in ch.json), dtype=np.int64, count=len(ch.json))
+                    out[topic] = Columns(topic, t_ns, message_columns([orjson.loads(d) for _, d in ch.json]))
+        return out
 
     def is_fixed(self, channel_id: int) -> bool:
         """Whether the channel takes :meth:`write_row` (a protobuf channel)."""
@@ -851,6 +885,8 @@ class LogWriter:
                 return
             data, offsets, log_times, chans = built
             self._chunk.load(data, offsets, log_times, chans)
+            for fn, wanted in self._taps:
+                fn(self._tap_batches(wanted))
             self._clear_pending()
             st = self._stats
             if st.message_count == 0:
@@ -915,6 +951,128 @@ def _default(obj):
     if isinstance(obj, (np.ndarray, np.generic)):
         return obj.tolist()
     raise TypeError(f"type {type(obj).__name__} is not JSON serialisable")
+
+
+# --------------------------------------------------------------------------- batches
+class Columns:
+    """One topic's messages of one chunk as arrays (what :meth:`LogWriter.tap` and
+    :meth:`LogReader.batches` give).
+
+    ``t_ns``: the messages' simulation times (int64 ns). ``cols``: one array per leaf field,
+    named by its dotted path (``"u.tau_a1"``, ``"P"``); a list field is a 2-D array (one row
+    per message), booleans and strings keep their dtype, JSON nulls among numbers are NaN.
+    ``columns["P.1"]`` indexes a list field's column.
+    """
+
+    __slots__ = ("topic", "t_ns", "cols")
+
+    def __init__(self, topic: str, t_ns: np.ndarray, cols: dict[str, np.ndarray]):
+        self.topic, self.t_ns, self.cols = topic, t_ns, cols
+
+    def __len__(self) -> int:
+        return len(self.t_ns)
+
+    def __contains__(self, key: str) -> bool:
+        try:
+            self[key]
+        except KeyError:
+            return False
+        return True
+
+    def __getitem__(self, key: str) -> np.ndarray:
+        v = self.cols.get(key)
+        if v is not None:
+            return v
+        head, _, idx = key.rpartition(".")
+        a = self.cols.get(head)
+        if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
+            return a[:, int(idx)]
+        raise KeyError(f"{self.topic}: no field {key!r}")
+
+    def names(self, prefix: str) -> list[str]:
+        """The fields directly under dict field ``prefix`` (``names("u")``: the actuators)."""
+        n = len(prefix) + 1
+        return [k[n:] for k in self.cols if k.startswith(prefix + ".") and "." not in k[n:]]
+
+
+def _leaves(msg: dict, prefix: str, out: list) -> list:
+    for k, v in msg.items():
+        if isinstance(v, dict):
+            _leaves(v, f"{prefix}{k}.", out)
+        else:
+            out.append((prefix + k, v))
+    return out
+
+
+_FAST = {float: float, bool: bool}
+
+
+def _array(values: list) -> np.ndarray:
+    first = values[0] if values else None
+    try:  # the common shapes, without numpy's list discovery: numbers, lists of floats
+        kind = _FAST.get(type(first))
+        if kind is float or kind is bool and all(type(v) is bool for v in values):
+            return np.fromiter(values, kind, count=len(values))  # (float: a None or str raises)
+        if type(first) is list and first and type(first[0]) is float:
+            k = len(first)
+            if all(len(v) == k for v in values):
+                return np.fromiter(chain.from_iterable(values), float, count=k * len(values)).reshape(-1, k)
+    except (TypeError, ValueError):  # (a None, a ragged or mixed list: the general path)
+        pass
+    try:
+        a = np.asarray(values)
+    except ValueError:  # ragged lists
+        a = None
+    if a is None or a.dtype == object:
+        try:
+            return np.asarray(values, dtype=float)  # nulls among numbers: NaN
+        except (TypeError, ValueError):
+            pass
+        a = np.empty(len(values), dtype=object)
+        for i, v in enumerate(values):
+            a[i] = v
+    return a
+
+
+def message_columns(messages: list[dict]) -> dict[str, np.ndarray]:
+    """The leaf fields of decoded messages as arrays (see :class:`Columns`); a field that a
+    message lacks is None there."""
+    if not messages:
+        return {}
+    # Messages shaped as the first (tsrsim's every step): one pass per field.
+    first = messages[0]
+    n0 = len(first)
+    if all(len(m) == n0 for m in messages):
+        try:
+            cols = {}
+            for key, _ in _leaves(first, "", []):
+                parts = key.split(".")
+                if len(parts) == 1:
+                    values = [m[key] for m in messages]
+                elif len(parts) == 2:
+                    a, b = parts
+                    values = [m[a][b] for m in messages]
+                else:
+                    values = []
+                    for m in messages:
+                        for p in parts:
+                            m = m[p]
+                        values.append(m)
+                cols[key] = _array(values)
+            return cols
+        except (KeyError, TypeError, IndexError):
+            pass
+    cols: dict[str, list] = {}
+    for i, m in enumerate(messages):
+        for key, v in _leaves(m, "", []):
+            lst = cols.get(key)
+            if lst is None:
+                lst = cols[key] = [None] * i
+            lst.append(v)
+        for lst in cols.values():
+            if len(lst) <= i:
+                lst.append(None)
+    return {k: _array(v) for k, v in cols.items()}
 
 
 # --------------------------------------------------------------------------- reader
@@ -1263,7 +1421,9 @@ class LogReader:
         self.truncated = True
         self.truncation_reason = self.truncation_reason or f"damaged chunk at byte {offset}: {why[:200]}"
 
-    def _linear_records(self, f):
+    def _linear_groups(self, f):
+        """The records of an unindexed file in order, grouped: a chunk's records as one list
+        (a damaged chunk skipped and reported), a record outside chunks as a list of one."""
         f.seek(0)
         try:
             reader = StreamReader(f, validate_crcs=True, emit_chunks=True, record_size_limit=MAX_CHUNK_BYTES)
@@ -1271,21 +1431,28 @@ class LogReader:
             for record in reader.records:
                 if isinstance(record, Chunk):
                     try:
-                        records = _chunk_records(record)
+                        yield True, _chunk_records(record)
                     except _BadChunk as exc:
                         self._skip_chunk(where, str(exc))
-                        records = ()
-                    yield from records
                 else:
-                    yield record
+                    yield False, [record]
                 where = f.tell()
         except _DAMAGE as exc:
-            self.truncated = True
-            self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+            self._damaged(exc)
+
+    def _linear_records(self, f):
+        for _, records in self._linear_groups(f):
+            yield from records
 
     # ------------------------------------------------------------ messages
-    def _raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, Message]]:
-        """(channel, message) in file order (time order for tsrsim logs), one chunk at a time."""
+    def _damaged(self, exc) -> None:
+        self.truncated = True
+        self.truncation_reason = f"{type(exc).__name__}: {exc}" if str(exc) else type(exc).__name__
+
+    def _chunks(self, topics: set[str] | None) -> Iterator[list[tuple[Channel, Message]]]:
+        """Per chunk, in file order (time order for tsrsim logs), its (channel, message) pairs
+        of ``topics`` (None: all); one chunk decompressed at a time; a damaged chunk is
+        skipped and reported (:meth:`_skip_chunk`), the others are read."""
         wanted = None if topics is None else {cid for cid, c in self._channels.items() if c.topic in topics}
         with self._file() as f:
             if self._indexed:
@@ -1294,7 +1461,7 @@ class LogReader:
                 for index in self._chunk_indexes:
                     if wanted is not None and not wanted & index.message_index_offsets.keys():
                         continue
-                    try:  # one damaged chunk is skipped (and reported); the others are read
+                    try:
                         f.seek(index.chunk_start_offset + 1 + 8)
                         chunk = Chunk.read(ReadDataStream(f))
                         records = _chunk_records(chunk)
@@ -1305,17 +1472,68 @@ class LogReader:
                     except (_BadChunk, *_DAMAGE, OSError) as exc:
                         self._skip_chunk(index.chunk_start_offset, str(exc) or type(exc).__name__)
                         continue
-                    for record in records:
-                        if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                            yield self._channels[record.channel_id], record
+                    yield [(self._channels[r.channel_id], r) for r in records
+                           if isinstance(r, Message) and (wanted is None or r.channel_id in wanted)]
                 return
-            for record in self._linear_records(f):
-                if isinstance(record, Message) and (wanted is None or record.channel_id in wanted):
-                    channel = self._channels.get(record.channel_id)
-                    if channel is None:
-                        raise LogError(f"{self.path}: message at log time {record.log_time} on "
-                                       f"undefined channel id {record.channel_id}")
-                    yield channel, record
+            loose: list = []  # messages outside chunks
+            for in_chunk, records in self._linear_groups(f):
+                batch = []
+                for r in records:
+                    if isinstance(r, Message) and (wanted is None or r.channel_id in wanted):
+                        channel = self._channels.get(r.channel_id)
+                        if channel is None:
+                            raise LogError(f"{self.path}: message at log time {r.log_time} on "
+                                           f"undefined channel id {r.channel_id}")
+                        batch.append((channel, r))
+                if not in_chunk:
+                    loose += batch
+                    if len(loose) >= 4096:
+                        yield loose
+                        loose = []
+                    continue
+                if loose:
+                    yield loose
+                    loose = []
+                yield batch
+            if loose:
+                yield loose
+
+    def _raw(self, topics: set[str] | None) -> Iterator[tuple[Channel, Message]]:
+        """(channel, message) in file order (time order for tsrsim logs), one chunk at a time."""
+        for batch in self._chunks(topics):
+            yield from batch
+
+    def batches(self, topics: Iterable[str] | None = None) -> Iterator[dict[str, Columns]]:
+        """Per chunk, in file order, topic -> its messages as :class:`Columns` (the batches a
+        :meth:`LogWriter.tap` was given while the log was written), for ``topics`` (None:
+        all) with messages in the chunk. Memory: one chunk."""
+        for pairs in self._chunks(None if topics is None else set(topics)):
+            per: dict[int, list[Message]] = {}
+            for channel, message in pairs:
+                per.setdefault(channel.id, []).append(message)
+            out = {}
+            for cid, messages in per.items():
+                channel = self._channels[cid]
+                out[channel.topic] = self._batch(channel, messages)
+            if out:
+                yield out
+
+    def _batch(self, channel: Channel, messages: list[Message]) -> Columns:
+        t_ns = np.fromiter((m.log_time for m in messages), dtype=np.int64, count=len(messages)) - RUN_EPOCH_NS
+        if channel.message_encoding == "protobuf":
+            dec = self._decoder(channel)
+            if dec.length is None:
+                self._decode(channel, messages[0])  # learns the layout
+            if all(len(m.data) == dec.length for m in messages):
+                raw = np.frombuffer(b"".join(m.data for m in messages), dtype=np.uint8).reshape(len(messages), -1)
+                cols = {}
+                for path, (off, k) in dec.runs.items():
+                    if k == 1:
+                        cols[".".join(path)] = raw[:, off:off + 8].copy().view("<f8")[:, 0]
+                    else:
+                        cols[".".join(path)] = raw[:, off:off - 8 * k].copy().view("<f8")
+                return Columns(channel.topic, t_ns, cols)
+        return Columns(channel.topic, t_ns, message_columns([self._decode(channel, m) for m in messages]))
 
     def _decoder(self, channel: Channel) -> _Decoder:
         dec = self._decoders.get(channel.id)
