@@ -428,6 +428,11 @@ def _main(argv) -> int:
     except KeyboardInterrupt:
         print("tsrsim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
+    except ImportError as exc:  # Ctrl-C inside a C extension's import arrives as its ImportError
+        if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+            raise
+        print("tsrsim: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     except BrokenPipeError:
         return EXIT_OK
     except SystemExit as exc:

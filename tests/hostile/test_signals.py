@@ -74,3 +74,30 @@ def test_a_stalled_writer_is_left_within_a_second_and_says_what_was_not_written(
     assert proc.returncode == 130, err
     assert "Traceback" not in err and "could not be completed" in err and ".partial" in err
     assert out.read_bytes() == b"previous"
+
+
+def test_ctrl_c_inside_an_extension_import_is_exit_130_one_line(monkeypatch, capsys):
+    """Ctrl-C while a C extension initialises (MuJoCo's, during start-up) surfaces as that
+    module's ImportError caused by the KeyboardInterrupt: still exit 130 with one line."""
+    import tsrsim.cli as cli
+
+    def interrupted_import(args):
+        try:
+            raise KeyboardInterrupt
+        except KeyboardInterrupt as exc:
+            raise ImportError("initialization failed") from exc
+
+    monkeypatch.setattr(cli, "cmd_list", interrupted_import)
+    assert cli.main(["list"]) == 130
+    assert capsys.readouterr().err.strip() == "tsrsim: interrupted"
+
+
+def test_an_import_error_not_caused_by_an_interrupt_is_not_hidden(monkeypatch):
+    import tsrsim.cli as cli
+
+    def broken(args):
+        raise ImportError("no module named x")
+
+    monkeypatch.setattr(cli, "cmd_list", broken)
+    with pytest.raises(ImportError):
+        cli.main(["list"])
