@@ -205,6 +205,12 @@ class Simulation:
                 raise ScenarioError(scenario.name, "orbit.disabled_bodies", str(exc)) from None
         self.external = ExternalForces(self.model, self.data, self.orbital)
         self.system.reset()
+        # Sensor and actuator models (tsrsim.core.sensors; off: the system's own measure/apply).
+        self.errors = None
+        if scenario.sensors or scenario.actuators != type(scenario.actuators)():
+            from tsrsim.core.sensors import ErrorModels
+
+            self.errors = ErrorModels(scenario, self.system.measure(0.0), len(self.system.actuator_names))
         try:
             self.controller = controllers.make(scenario.controller.name, self._context())
         except controllers.UnknownControllerError as exc:
@@ -450,10 +456,12 @@ class Simulation:
                 err = self._warning_error(0.0, "before the first step") or self._bad_state(0.0)
                 if err is not None:
                     stop(0, u, err)
-                meas = system.measure(0.0)
+                measure, apply = system.measure, system.apply
+                if self.errors is not None:  # the controller sees the modelled sensors and actuators
+                    measure, apply = self.errors.wrap(measure, apply, log.log if log is not None else None, dt_ns)
+                meas = measure(0.0)
                 # Hot loop: names bound once (a few microseconds a step matter here).
-                before, control, apply, physics, measure = (
-                    system.before_control, controller.step, system.apply, system.step, system.measure)
+                before, control, physics = system.before_control, controller.step, system.step
                 within, ndarray, warned, mj_forward = _within, np.ndarray, self._warnings, mujoco.mj_forward
                 log_step = log.step if log is not None else None
                 frames_flag = _FLAG_FRAMES

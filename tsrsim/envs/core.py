@@ -145,7 +145,12 @@ class Runner:
             self._log = _StepLog(sim, sim._open_log(path))
             self.last_log_path = path
         self.error = sim._warning_error(0.0, "before the first step") or sim._bad_state(0.0)
-        self.meas = system.measure(0.0)
+        self._measure, self._apply = system.measure, system.apply
+        if sim.errors is not None:  # the scenario's sensor and actuator models (tsrsim.core.sensors)
+            self._measure, self._apply = sim.errors.wrap(
+                system.measure, system.apply, self._log.log if self._log is not None else None, self.dt_ns,
+                stream=self.episode)
+        self.meas = self._measure(0.0)
         self.task.reset(self)
 
     @property
@@ -171,7 +176,7 @@ class Runner:
                 self._stop()
                 return
         self.command = cmd
-        self.u = self.system.apply(cmd)
+        self.u = self._apply(cmd)
         rec = getattr(self.controller, "record_applied", None)
         if rec is not None:
             rec(self.u)
@@ -196,7 +201,7 @@ class Runner:
         if self.error is not None:
             return
         self.k += 1
-        self.meas = self.system.measure(self.k * self.dt_ns / 1e9)
+        self.meas = self._measure(self.k * self.dt_ns / 1e9)
         self.task.after_step(self)
         if self.done():
             self._end_log()

@@ -54,6 +54,36 @@ class OrbitConfig:
     disabled_bodies: tuple[str, ...] = spec(default_factory=tuple, doc="bodies whose orbital forcing is off")
 
 
+#: a scalar (every component) or one value per component of the field or command
+Components = float | tuple[float, ...]
+
+
+@dataclass(frozen=True)
+class SensorModelConfig:
+    """The errors of one measured quantity (docs/model/sensors-and-actuators.md); all off by default."""
+
+    noise_std: Components = spec(0.0, doc="white-noise standard deviation, the field's units (0: none)", ge=0.0)
+    bias_sigma: Components = spec(0.0, doc="Gauss-Markov bias: stationary standard deviation, the field's units "
+                                           "(0: none)", ge=0.0)
+    bias_tau_s: Components | None = spec(None, doc="Gauss-Markov bias correlation time, s (null: a constant "
+                                                   "bias drawn once per run)", gt=0.0)
+    quantum: Components = spec(0.0, doc="quantisation step, the field's units (0: none)", ge=0.0)
+    delay_steps: int = spec(0, doc="delay, control periods (the controller sees the measurement taken this "
+                                   "many periods before)", ge=0, le=100000)
+
+
+@dataclass(frozen=True)
+class ActuatorModelConfig:
+    """The errors of the actuators, before the system's own limits (docs/model/sensors-and-actuators.md)."""
+
+    noise_std: Components = spec(0.0, doc="white noise on each command, held over a control period, the "
+                                          "actuator's units (N, N m; 0: none)", ge=0.0)
+    scale_error: Components = spec(0.0, doc="scale-factor error s: (1 + s) times the command (0: none)", gt=-1.0)
+    lag_s: Components = spec(0.0, doc="first-order lag time constant, s (0: none)", ge=0.0)
+    dead_zone: Components = spec(0.0, doc="dead zone half-width, the actuator's units: |u| <= d gives 0, "
+                                          "beyond it u - d sign(u) (0: none)", ge=0.0)
+
+
 @dataclass(frozen=True)
 class LogConfig:
     enabled: bool = spec(True, doc="write an MCAP log")
@@ -77,6 +107,11 @@ class Scenario:
     control: ControlConfig = spec(default_factory=ControlConfig, doc="control period")
     controller: ControllerConfig = spec(default_factory=ControllerConfig, doc="control law")
     orbit: OrbitConfig = spec(default_factory=OrbitConfig, doc="orbital environment (docs/model/frames-and-orbit.md)")
+    sensors: dict[str, SensorModelConfig] = spec(
+        default_factory=dict, doc="measurement errors by measurement field (sensors.<field>.<key>; "
+                                  "docs/model/sensors-and-actuators.md); none by default")
+    actuators: ActuatorModelConfig = spec(default_factory=ActuatorModelConfig,
+                                          doc="actuator errors before the limits; none by default")
     log: LogConfig = spec(default_factory=LogConfig, doc="MCAP logging")
     #: the system's block (the key named after ``system``), its registered dataclass
     config: Any = spec(None, doc="the system's block", block=True)
@@ -109,9 +144,15 @@ class Scenario:
         raise AttributeError(f"scenario {d.get('name', '?')!r} (system {d.get('system', '?')!r}) has no {name!r}")
 
     def to_data(self) -> dict:
-        """Plain data: the common keys, the system's block under the system's name before ``log``."""
+        """Plain data: the common keys, the system's block under the system's name before ``log``.
+        The error models' blocks are left out while they are off (a scenario without them
+        reads and logs as before: docs/decisions/0362-error-models-off-and-left-out.md)."""
         data = to_data(self)
         block = data.pop("config")
+        if not data["sensors"]:
+            del data["sensors"]
+        if self.actuators == ActuatorModelConfig():
+            del data["actuators"]
         out = {}
         for k, v in data.items():
             if k == "log" and block is not None:

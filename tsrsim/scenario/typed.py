@@ -221,6 +221,11 @@ def describe(cls, prefix: str = "") -> list[tuple[str, str, Any, str]]:
             rows.append((key, "mapping", None, f.metadata.get("doc", "")))
             rows.extend(describe(tp, key))
             continue
+        args = get_args(tp) if get_origin(tp) is dict else ()
+        if len(args) == 2 and dataclasses.is_dataclass(args[1]):  # a mapping of names to blocks
+            rows.append((key, "mapping", {}, f.metadata.get("doc", "")))
+            rows.extend(describe(args[1], f"{key}.<name>"))
+            continue
         if f.default is not _MISSING:
             default = f.default
         elif f.default_factory is not _MISSING:
