@@ -246,3 +246,29 @@ def test_tsr_run_with_sensors(tmp_path):
     for k, (_, m) in enumerate(msgs):
         assert np.array_equal(m["measured"]["r_handle_O"], truth[max(k - 2, 0)])
         assert abs(m["measured"]["psi_t"] - m["truth"]["psi_t"]) <= 0.005 + 1e-12
+
+
+def test_environment_sees_the_models():
+    from tsrsim.envs.core import build
+
+    sc = load_scenario("detumble", {"duration_s": 0.05, "seed": 2, "sensors": {"q": {"delay_steps": 1}},
+                                    "log": {"enabled": False}})
+    runner = build(sc)
+    ep = []
+    for _ in range(2):
+        runner.reset()
+        first = runner.meas.q.copy()
+        qs = []
+        while not runner.done():
+            runner.before_step(np.zeros(runner.n_u))
+            runner.physics_step()
+            runner.after_step()
+            qs.append(runner.meas.q.copy())
+        ep.append(qs)
+        # one period late: the first step's measurement is still the initial one
+        assert np.array_equal(qs[0], first)
+        assert not np.array_equal(qs[1], qs[0])
+        truth = runner.system.measure(runner.t).q
+        assert not np.array_equal(runner.meas.q, truth)
+    runner.close()
+    assert np.array_equal(ep[0], ep[1])  # (a delay draws nothing: the episodes agree)
