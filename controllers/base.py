@@ -20,21 +20,15 @@ A controller is a small class with explicit, resettable state. The loop
 Optional members: ``name`` (a string, for messages), ``gains`` (a dataclass, logged as the
 ``controller_gains`` metadata), ``record_applied(u)`` (told the command after the limits).
 
-What ``measurement`` is, per system (frames, units):
-
-========  ==================  ===========================================================
-system    measurement         command (``actuator_names``, units)
-========  ==================  ===========================================================
-dual_arm  :class:`JointMeasurement`  (base_torque, tau_a1..a3, tau_b1..b3), N m: the base
-                              torque about z (external) and the 6 joint torques
-tsr       :class:`TSRMeasurement`    (T N reel tension >= 0, F_x_O N, F_y_O N thrust at the
-                              gripper in orbital axes, tau_z N m yaw torque)
-========  ==================  ===========================================================
+What ``measurement`` is belongs to the system (its ``measure(t)``; frames and units in its
+documentation): :class:`JointMeasurement` for a joint-space plant, or a class the system
+defines in its own folder (e.g. ``tsrsim/systems/<name>/measurement.py``), which its laws
+import. The command's entries and units are the system's ``actuator_names``.
 
 ``context`` (:class:`controllers.ControllerContext`) gives the coordinate and actuator
 names, the control period (s), the scenario's ``controller.params`` dict, the measurement
-at t = 0 and ``extra`` (dual_arm: ``effective_inertia_nominal`` (7, 7) kg m^2 and
-``torque_limit`` (7,) N m, inf where unlimited; tsr: the nominal model and the tension floor).
+at t = 0 and ``extra`` (what the system hands its laws: nominal models, limits; see the
+system's documentation).
 
 Faults of a controller stop the run at the control step where they appear, with the
 controller's name, the time and the problem (exit 1 on the command line; the log complete
@@ -57,14 +51,14 @@ import numpy as np
 
 @dataclass(frozen=True)
 class JointMeasurement:
-    """What a joint-space controller of the dual-arm robot sees each control period.
+    """A generic joint-space measurement: coordinates, rates and (optionally) accelerations.
 
     Attributes:
       t: simulation time, s.
-      q: generalized coordinates (rad), ordered as ``names``.
-      qd: their rates (rad/s).
-      qdd: the simulator's exact accelerations (rad/s^2), or None when not provided.
-      names: coordinate names, e.g. ("base_theta", "a1", ..., "b3").
+      q: generalized coordinates (rad or m per coordinate), ordered as ``names``.
+      qd: their rates (per s).
+      qdd: the simulator's exact accelerations (per s^2), or None when not provided.
+      names: coordinate names, in the order of ``q``.
     """
 
     t: float
@@ -77,7 +71,7 @@ class JointMeasurement:
 class Controller(Protocol):
     """Protocol every tsrsim controller satisfies."""
 
-    #: registry name, e.g. "none", "tde", "tde_asmc"
+    #: registry name, e.g. "none"
     name: str
 
     def reset(self) -> None:
@@ -89,38 +83,3 @@ class Controller(Protocol):
     def state(self) -> dict[str, np.ndarray | float]:
         """Internal state worth logging (adaptive gains, sliding variables...)."""
         ...
-
-
-@dataclass(frozen=True)
-class TSRMeasurement:
-    """What a capture controller of the tethered space robot sees each control period.
-
-    Frames: O xyz is the platform orbital frame (x radial, y along-track, z orbit normal).
-    Angles: ``psi`` = 0 when the gripper's body axes are aligned with O's (the capture
-    attitude for a target at yaw 0; the run starts at psi = 90 deg, docs/model/parameters.md);
-    ``R(psi)`` maps body to orbital axes.
-
-    Attributes:
-      t: simulation time, s.
-      xi: TSR coordinates (l m, alpha rad, psi rad).
-      xid: their rates (m/s, rad/s, rad/s).
-      r_handle_O: handle axis position in the orbital plane (x, y), m.
-      v_handle_O: its velocity, m/s.
-      a_handle_O: its acceleration, m/s^2 (from the target's state, exact).
-      psi_t: target yaw about z, rad; psid_t, psidd_t its rate and acceleration.
-      contact_wrench_O: (7, 3) per contact place, (F_x, F_y, M_z) that the GRIPPER exerts on
-        the TARGET, orbital axes, N and N m (moment about the capture-area centre).
-      contact_names: the 7 contact-place names (a0a1, a1a2, b0b1, b1b2, c0c1, c1c2, front_plane).
-    """
-
-    t: float
-    xi: np.ndarray
-    xid: np.ndarray
-    r_handle_O: np.ndarray
-    v_handle_O: np.ndarray
-    a_handle_O: np.ndarray
-    psi_t: float
-    psid_t: float
-    psidd_t: float
-    contact_wrench_O: np.ndarray
-    contact_names: tuple[str, ...] = field(default=())

@@ -18,7 +18,7 @@ import controllers.tsr.tc  # noqa: F401  (registers "tc")
 from controllers import ControllerContext
 from controllers.tsr.allocator import ACTUATOR_NAMES, Allocator, AllocatorLimits
 from controllers.tsr.artc import ARTCController, ARTCGains, adaptive_step, rbf_from_gains, ultimate_bound
-from controllers.base import TSRMeasurement
+from tsrsim.systems.tsr.measurement import TSRMeasurement
 from controllers.tsr.impedance import ImpedanceFilter, ImpedanceGains
 from controllers.tsr.rbf import RBFNetwork, grid_centres
 from controllers.tsr.tc import COORD_NAMES, TCController, TCGains, nominal_mass_diagonal

@@ -32,7 +32,7 @@ __all__ = ["capture_pose", "reference", "reference_polar"]
 
 
 def capture_pose(m) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(x_r, x_r', x_r'')`` of docs/model/tsr.md from a :class:`~controllers.base.TSRMeasurement`:
+    """``(x_r, x_r', x_r'')`` of docs/model/tsr.md from a :class:`~tsrsim.systems.tsr.measurement.TSRMeasurement`:
     the handle axis position in the orbital plane and the target yaw (``psi_r = psi_t``),
     each shape (3,) (m, m, rad and their rates)."""
     r, v, a = m.r_handle_O, m.v_handle_O, m.a_handle_O

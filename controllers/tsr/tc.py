@@ -4,7 +4,7 @@ Also the parts every TSR capture law shares (:class:`TCController` is the base o
 :class:`controllers.tsr.artc.ARTCController`): gains validation, nominal model from the context,
 the impedance + reference + allocation pipeline.
 
-Per control period, from a :class:`~controllers.base.TSRMeasurement` ``m``:
+Per control period, from a :class:`~tsrsim.systems.tsr.measurement.TSRMeasurement` ``m``:
 
 1. PBIC (eq. 9.28-9.30, :mod:`controllers.tsr.impedance`): ``x_d = x_r + sum_i e_i`` with
    ``x_r = (handle x, handle y, psi_t)``, and the same for the first two derivatives;
@@ -50,7 +50,7 @@ import numpy as np
 
 from controllers import ControllerContext, register
 from controllers.tsr.allocator import ACTUATOR_NAMES, Allocator, AllocatorLimits
-from controllers.base import TSRMeasurement
+from tsrsim.systems.tsr.measurement import TSRMeasurement
 from controllers.tsr.impedance import N_PLACES, ImpedanceFilter, ImpedanceGains, vector3
 from controllers.params import gain_scalar, reject_unknown_keys
 from controllers.tsr.reference import capture_pose, reference, reference_polar

@@ -2,6 +2,11 @@
 
 The plug-in: the scenario block ``dual_arm:`` (:mod:`.config`), the system (:mod:`.system`),
 its detumble laws (``controllers/dual_arm``), metrics, figures and the paper's tables.
+
+Its laws see a :class:`controllers.base.JointMeasurement` of q = (base_theta, a1..a3, b1..b3)
+and return (base_torque, tau_a1..a3, tau_b1..b3), N m: the base torque about z (external)
+and the 6 joint torques. ``ControllerContext.extra``: ``effective_inertia_nominal`` (7, 7)
+kg m^2 and ``torque_limit`` (7,) N m, inf where unlimited.
 """
 from tsrsim.systems import SystemPlugin
 from tsrsim.systems.dual_arm.config import DualArmConfig

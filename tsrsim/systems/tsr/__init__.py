@@ -4,6 +4,10 @@ The plug-in: the scenario block ``tsr:`` (:mod:`.config`), the MuJoCo model (:mo
 the system (:mod:`.system`), the contact models (:mod:`.contact`), the derived reduced model
 in xi = (l, alpha, psi) (:mod:`.reduced_model`), its capture laws (``controllers/tsr``),
 metrics, figures and the chapter's tables.
+
+Its laws see a :class:`.measurement.TSRMeasurement` and return (T N reel tension >= 0,
+F_x_O N, F_y_O N thrust at the gripper in orbital axes, tau_z N m yaw torque);
+``ControllerContext.extra`` holds the nominal model and the tension floor.
 """
 from tsrsim.systems import SystemPlugin
 from tsrsim.systems.tsr.config import TSRConfig

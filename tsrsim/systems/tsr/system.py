@@ -31,7 +31,7 @@ import math
 import mujoco
 import numpy as np
 
-from controllers.base import TSRMeasurement
+from tsrsim.systems.tsr.measurement import TSRMeasurement
 from tsrsim.systems.tsr import contact as contact_models
 from tsrsim.core.system import SystemBase
 from tsrsim.scenario import Scenario
