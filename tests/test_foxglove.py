@@ -266,13 +266,16 @@ def test_every_geom_type_against_mujoco():
 def _tsrsim_json_schemas(name: str) -> dict:
     """The JSON schemas tsrsim documents its protobuf channels with, by topic."""
     from tsrsim.io import schemas
+    from tsrsim.systems.dual_arm import schemas as dual_arm_schemas
     from tsrsim.systems.dual_arm.system import ACTUATOR_NAMES, ALL_JOINTS
+    from tsrsim.systems.tsr import schemas as tsr_schemas
 
     return {"/dual_arm/state": schemas.named_state_schema(ALL_JOINTS),
             "/dual_arm/command": schemas.named_command_schema(ACTUATOR_NAMES),
-            "/dual_arm/momentum": schemas.MOMENTUM_SCHEMA, "/controller/state": schemas.CONTROLLER_STATE_SCHEMA,
-            "/tsr/state": schemas.TSR_STATE_SCHEMA, "/tsr/target": schemas.TSR_TARGET_SCHEMA,
-            "/tsr/command": schemas.TSR_COMMAND_SCHEMA}
+            "/dual_arm/momentum": dual_arm_schemas.MOMENTUM_SCHEMA,
+            "/controller/state": schemas.CONTROLLER_STATE_SCHEMA,
+            "/tsr/state": tsr_schemas.TSR_STATE_SCHEMA, "/tsr/target": tsr_schemas.TSR_TARGET_SCHEMA,
+            "/tsr/command": tsr_schemas.TSR_COMMAND_SCHEMA}
 
 
 @pytest.mark.parametrize("name", ["detumble", "vbar_capture"])

@@ -1,12 +1,17 @@
-"""JSON schemas of tsrsim's own MCAP channels (Foxglove plots any numeric field by path)."""
+"""JSON schemas of tsrsim's shared MCAP channels (Foxglove plots any numeric field by path).
+
+The generic builders (a named state, a named command) and the controller's state; a system's
+own channels have their schemas in its folder (``tsrsim/systems/<name>/schemas.py``).
+"""
 from __future__ import annotations
 
-_NUM = {"type": "number"}
-_VEC3 = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
+#: building blocks of the systems' schemas
+NUM = {"type": "number"}
+VEC3 = {"type": "array", "items": NUM, "minItems": 3, "maxItems": 3}
 
 
 def _named(names, title):
-    return {"type": "object", "title": title, "properties": {n: _NUM for n in names}}
+    return {"type": "object", "title": title, "properties": {n: NUM for n in names}}
 
 
 def named_state_schema(joint_names) -> dict:
@@ -14,7 +19,7 @@ def named_state_schema(joint_names) -> dict:
     return {
         "type": "object",
         "title": "generalized positions (m or rad) and velocities (m/s or rad/s) by joint name",
-        "properties": {"t": _NUM, "q": _named(joint_names, "q"), "qd": _named(joint_names, "qd")},
+        "properties": {"t": NUM, "q": _named(joint_names, "q"), "qd": _named(joint_names, "qd")},
     }
 
 
@@ -23,84 +28,13 @@ def named_command_schema(actuator_names) -> dict:
     return {
         "type": "object",
         "title": "actuator commands (N m / N) by actuator name, after saturation",
-        "properties": {"t": _NUM, "u": _named(actuator_names, "u")},
+        "properties": {"t": NUM, "u": _named(actuator_names, "u")},
     }
 
-
-MOMENTUM_SCHEMA = {
-    "type": "object",
-    "title": "compound system momentum about its CoM (orbital-frame axes) and kinetic energy",
-    "properties": {
-        "t": _NUM,
-        "P": {**_VEC3, "description": "linear momentum, kg m/s"},
-        "L": {**_VEC3, "description": "angular momentum about the system CoM, kg m^2/s"},
-        "L_z": {**_NUM, "description": "L about the orbit normal, kg m^2/s"},
-        "kinetic_energy": {**_NUM, "description": "J"},
-        "target_rate": {**_NUM, "description": "target absolute spin rate about z, rad/s"},
-        "base_attitude_error": {**_NUM, "description": "base attitude minus its initial value, rad"},
-        "com": {**_VEC3, "description": "system CoM, m"},
-    },
-}
 
 CONTROLLER_STATE_SCHEMA = {
     "type": "object",
     "title": "controller internal state (errors, sliding variables, adaptive gains)",
     "additionalProperties": True,
-    "properties": {"t": _NUM},
-}
-
-_XI = {"type": "object", "properties": {"l": _NUM, "alpha": _NUM, "psi": _NUM}}
-
-TSR_STATE_SCHEMA = {
-    "type": "object",
-    "title": "TSR coordinates xi = (l m, alpha rad, psi rad) and rates, finger angles (rad), full q/qd",
-    "properties": {
-        "t": _NUM, "xi": _XI, "xid": _XI,
-        "gamma": {"type": "object", "additionalProperties": _NUM, "description": "finger joint angles by name, rad"},
-        # Positional, not named: the chain's ball joints and the free joints have several
-        # coordinates each (quaternions in q), and replay compares the whole MuJoCo state.
-        "q": {"type": "array", "items": _NUM,
-              "description": "MuJoCo qpos in the order of the embedded model (model.mjb), m / rad / quaternion"},
-        "qd": {"type": "array", "items": _NUM,
-               "description": "MuJoCo qvel in the order of the embedded model (model.mjb), m/s / rad/s"},
-    },
-}
-
-TSR_TARGET_SCHEMA = {
-    "type": "object",
-    "title": "target centroid r_O (m), velocity v_O (m/s), MRP sigma, yaw psi_t (rad, unwrapped), "
-             "spin omega_z (rad/s), handle axis centre handle_O (m)",
-    "properties": {"t": _NUM, "r_O": _VEC3, "v_O": _VEC3, "sigma": _VEC3, "psi_t": _NUM,
-                   "omega_z": _NUM, "handle_O": _VEC3},
-}
-
-TSR_COMMAND_SCHEMA = {
-    "type": "object",
-    "title": "reel tension T (N), thrust F_O (N, orbital axes), yaw torque tau_z (N m), finger servo commands (rad)",
-    "properties": {"t": _NUM, "T": _NUM, "F_O": {"type": "array", "items": _NUM}, "tau_z": _NUM,
-                   "finger_ctrl": {"type": "object"}},
-}
-
-
-def contact_schema(place_names) -> dict:
-    """Per contact place: wrench (F_x N, F_y N, M_z N m) of the gripper on the target, orbital
-    axes, moment about the capture-area centre; active flag; penetration (m)."""
-    wrench = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
-    return {
-        "type": "object",
-        "title": "contact wrench per place (gripper on target), N / N m",
-        "properties": {
-            "t": _NUM,
-            "F_N": {"type": "object", "properties": {n: wrench for n in place_names}},
-            "active": {"type": "object", "properties": {n: {"type": "boolean"} for n in place_names}},
-            "penetration_m": {"type": "object", "properties": {n: _NUM for n in place_names}},
-        },
-    }
-
-
-CAPTURE_SCHEMA = {
-    "type": "object",
-    "title": "capture outcome at the end of the run",
-    "properties": {"t": _NUM, "captured": {"type": "boolean"}, "caged": {"type": "boolean"},
-                   "detail": {"type": "string"}},
+    "properties": {"t": NUM},
 }

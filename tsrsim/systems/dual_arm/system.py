@@ -269,7 +269,7 @@ class DualArmSystem(SystemBase):
     log_needs_forward = False
 
     def log_channels(self, log) -> None:
-        from tsrsim.io import schemas
+        from tsrsim.systems.dual_arm import schemas
 
         zeros = dict.fromkeys
         # Fixed-layout (protobuf) channels: log_step hands each message's numbers as one row.

@@ -264,7 +264,7 @@ class TSRSystem(SystemBase):
 
     # -------------------------------------------------------------------- log
     def log_channels(self, log) -> None:
-        from tsrsim.io import schemas
+        from tsrsim.systems.tsr import schemas
 
         log.add_metadata("tsr_physics", {
             "substeps_per_physics_step": str(self.physics_substeps),
