@@ -4,28 +4,22 @@
   (:class:`dm_control.rl.control.Environment` with a :class:`tsrsim.envs.core.Physics` over
   the system's MjData, named access ``env.physics.named.data.qpos["a1"]``, and a
   :class:`tsrsim.envs.core.Task`);
-* Gymnasium environments ``tsrsim/Detumble-v0`` (scenario ``detumble``) and
-  ``tsrsim/Capture-v0`` (``vbar_capture``), registered at ``import tsrsim.envs`` when
-  Gymnasium is installed (``pip install tsrsim[gym]``): ``gymnasium.make("tsrsim/Detumble-v0")``.
+* Gymnasium environments, the ids the systems' plug-ins declare (:attr:`SystemPlugin.gym
+  <tsrsim.systems.SystemPlugin>`; the bundled ``tsrsim/Detumble-v0``, scenario ``detumble``,
+  and ``tsrsim/Capture-v0``, ``vbar_capture``), registered at ``import tsrsim.envs`` when
+  Gymnasium is installed (``pip install tsrsim[gym]``): ``gymnasium.make("tsrsim/Detumble-v0")``;
+  :func:`register_gym` registers those of a system registered later.
 
 Observations are the system's measurement, what the controllers see (:mod:`controllers.base`;
 sensor models do not exist yet: the measurement is the exact state), as a named dict of float64
-arrays (dm_env; Gymnasium: a ``Dict`` space, or a flat ``Box`` with ``flatten=True``):
+arrays (dm_env; Gymnasium: a ``Dict`` space, or a flat ``Box`` with ``flatten=True``); each
+system's task documents its own (``tsrsim/systems/<name>/env.py``).
 
-* dual_arm (:class:`controllers.base.JointMeasurement`): ``q`` (7,) rad of (base_theta, a1,
-  a2, a3, b1, b2, b3); ``qd`` (7,) rad/s; ``qdd`` (7,) rad/s^2 only for a residual law with exact
-  accelerations;
-* tsr (:class:`controllers.base.TSRMeasurement`): ``xi`` (l m, alpha rad, psi rad), ``xid``
-  (m/s, rad/s, rad/s), ``r_handle_O`` / ``v_handle_O`` / ``a_handle_O`` (2,) m, m/s, m/s^2 in
-  orbital axes, ``psi_t`` rad, ``psid_t`` rad/s, ``psidd_t`` rad/s^2 (1,), ``contact_wrench_O``
-  (7, 3) N, N, N m.
-
-Actions: the actuator command in physical units, ``actuator_names`` order (dual_arm: 7 torques
-N m; tsr: T N, F_x_O N, F_y_O N, tau_z N m), bounded by the scenario's actuator limits (inf
-where unlimited). ``residual=True``: the action is added to the scenario's bundled controller's
-command (learning on top of TDE-ASMC or ARTC). Rewards and termination: :mod:`tsrsim.envs.tasks`
-and docs/model/envs.md. ``log_path="runs/ep{episode}.mcap"`` logs each episode as ``tsrsim run``
-logs a run.
+Actions: the actuator command in physical units, ``actuator_names`` order, bounded by the
+scenario's actuator limits (inf where unlimited). ``residual=True``: the action is added to the
+scenario's bundled controller's command (learning on top of its law). Rewards and termination:
+the system's task (:mod:`tsrsim.envs.tasks`) and docs/model/envs.md.
+``log_path="runs/ep{episode}.mcap"`` logs each episode as ``tsrsim run`` logs a run.
 
 Options of :func:`make_dm_env` and of the Gymnasium environments (``gymnasium.make(id, **options)``):
 ``overrides`` (a dict or ``KEY=VALUE`` list, as ``--set``), ``controller`` (the bundled law of
@@ -40,17 +34,10 @@ from typing import Any
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering; dm_control would try GLFW without it
 
-__all__ = ["GYM_IDS", "make_dm_env", "load"]
+__all__ = ["GYM_IDS", "make_dm_env", "load", "register_gym"]
 
-#: the Gymnasium ids and their scenarios and default overrides (the actuator limits that bound
-#: the action space; docs/decisions/0405-gym-default-actuator-limits.md)
-GYM_IDS = {
-    "tsrsim/Detumble-v0": ("detumble", {"dual_arm.torque_limits.base_N_m": 50.0,
-                                        "dual_arm.torque_limits.joint_N_m": 50.0}),
-    "tsrsim/Capture-v0": ("vbar_capture", {"tsr.actuators.tension_max_N": 50.0,
-                                           "tsr.actuators.thrust_max_N": 20.0,
-                                           "tsr.actuators.torque_max_N_m": 5.0}),
-}
+#: the Gymnasium ids: id -> (scenario, default overrides), as the systems' plug-ins declare them
+GYM_IDS: dict[str, tuple[str, dict[str, Any]]] = {}
 
 
 def load(scenario, overrides=None, *, controller: str | None = None, duration: float | None = None):
@@ -77,15 +64,23 @@ def make_dm_env(scenario, overrides=None, *, controller: str | None = None, dura
     return Environment(runner, seed)
 
 
-def _register_gym() -> None:
+def register_gym() -> dict[str, tuple[str, dict[str, Any]]]:
+    """Collect the Gymnasium ids of every registered system into :data:`GYM_IDS` and register
+    them with Gymnasium when it is installed; returns :data:`GYM_IDS`."""
+    from tsrsim.systems import available, get
+
+    for name in available():
+        for env_id, scenario, overrides in get(name).gym:
+            GYM_IDS.setdefault(env_id, (scenario, dict(overrides)))
     try:
         import gymnasium
     except ImportError:  # the gym extra is not installed: dm_env only
-        return
+        return GYM_IDS
     for env_id, (scenario, overrides) in GYM_IDS.items():
         if env_id not in gymnasium.registry:
             gymnasium.register(env_id, entry_point="tsrsim.envs.gym:TsrsimEnv",
                                kwargs={"scenario": scenario, "overrides": overrides})
+    return GYM_IDS
 
 
-_register_gym()
+register_gym()

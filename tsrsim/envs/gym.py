@@ -1,7 +1,7 @@
-"""The Gymnasium environment of a tsrsim scenario (``tsrsim/Detumble-v0``, ``tsrsim/Capture-v0``).
+"""The Gymnasium environment of a tsrsim scenario (the ids in :data:`tsrsim.envs.GYM_IDS`).
 
 A thin adapter over the dm_env one (:func:`tsrsim.envs.make_dm_env`): the same task, the same
-steps. ``terminated``: divergence or the task's end (a capture); ``truncated``: the time limit.
+steps. ``terminated``: divergence or the task's end (its ``terminal``); ``truncated``: the time limit.
 ``info``: ``t`` (s), ``error`` (the divergence message, if any), ``log_path`` (the episode's log).
 """
 from __future__ import annotations
@@ -21,7 +21,7 @@ class TsrsimEnv(gymnasium.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
-    def __init__(self, scenario="detumble", overrides=None, *, flatten: bool = False, render_mode=None,
+    def __init__(self, scenario, overrides=None, *, flatten: bool = False, render_mode=None,
                  width: int = 320, height: int = 240, **options):
         self._env = make_dm_env(scenario, overrides, **options)
         self.runner = self._env.runner

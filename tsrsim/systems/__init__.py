@@ -43,6 +43,10 @@ class SystemPlugin:
         compares the variants ``key=a`` and ``key=b`` (a shorthand of ``--vary key=a,b``).
       render: ``"module:callable"``; ``callable(system) -> tsrsim.render.RenderSpec``, the
         cameras, markers and overlays of its videos (None: a free camera and the time only).
+      env: ``"module:Class"`` of its environment task (:mod:`tsrsim.envs.tasks`: rewards,
+        termination, action bounds, camera), or None (no environment).
+      gym: the Gymnasium ids it declares, ``(id, scenario, default overrides)``; registered by
+        :mod:`tsrsim.envs` (the overrides are a tuple of ``(key, value)``).
     """
 
     name: str
@@ -55,6 +59,8 @@ class SystemPlugin:
     results: str | None = None
     compare: tuple[tuple[str, str, str], ...] = ()
     render: str | None = None
+    env: str | None = None
+    gym: tuple[tuple[str, str, tuple[tuple[str, Any], ...]], ...] = ()
 
 
 class UnknownSystemError(KeyError):

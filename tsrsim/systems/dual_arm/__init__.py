@@ -21,4 +21,8 @@ PLUGIN = SystemPlugin(
     figures=("tsrsim.systems.dual_arm.figures",),
     results="tsrsim.systems.dual_arm.results:RESULT_SETS",
     render="tsrsim.systems.dual_arm.render:render_spec",
+    env="tsrsim.systems.dual_arm.env:DetumbleTask",
+    # the actuator limits that bound the action space (docs/decisions/0405-gym-default-actuator-limits.md)
+    gym=(("tsrsim/Detumble-v0", "detumble", (("dual_arm.torque_limits.base_N_m", 50.0),
+                                              ("dual_arm.torque_limits.joint_N_m", 50.0))),),
 )

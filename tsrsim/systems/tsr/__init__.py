@@ -23,4 +23,9 @@ PLUGIN = SystemPlugin(
     results="tsrsim.systems.tsr.results:RESULT_SETS",
     compare=(("contact", "tsr.contact.model", "comma-separated contact models (analytic,mujoco)"),),
     render="tsrsim.systems.tsr.render:render_spec",
+    env="tsrsim.systems.tsr.env:CaptureTask",
+    # the actuator limits that bound the action space (docs/decisions/0405-gym-default-actuator-limits.md)
+    gym=(("tsrsim/Capture-v0", "vbar_capture", (("tsr.actuators.tension_max_N", 50.0),
+                                                 ("tsr.actuators.thrust_max_N", 20.0),
+                                                 ("tsr.actuators.torque_max_N_m", 5.0))),),
 )
