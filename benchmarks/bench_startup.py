@@ -71,7 +71,7 @@ def main() -> None:
             ("numba's first use: one cached kernel", [PY, "-c", _FIRST_KERNEL], False),
             ("... and then the orbital passive callback", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback()"],
              False),
-            ("... its build with the analytic contact", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback(True)"],
+            ("... its build with the analytic contact", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback('tsrsim.systems.tsr.contact:_analytic_kernel')"],
              False),
             ("tsrsim run detumble --duration 0.1", tsrsim + ["run", "detumble", "--duration", "0.1", "--out", log],
              False),

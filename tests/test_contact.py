@@ -653,13 +653,13 @@ def test_callback_build_with_contact_replaces_the_one_without():
     plain, with_contact = _no_orbit(m0, d0), _no_orbit(m, d)
     with_contact.contact = contact
     with plain:
-        assert mujoco.get_mjcb_passive() is k.passive_callback(False)
+        assert mujoco.get_mjcb_passive() is k.passive_callback(None)
         with with_contact:
-            assert mujoco.get_mjcb_passive() is k.passive_callback(True)
+            assert mujoco.get_mjcb_passive() is k.passive_callback(AnalyticContact.kernel)
             for _ in range(200):
                 mujoco.mj_step(m0, d0)
                 mujoco.mj_step(m, d)
-        assert mujoco.get_mjcb_passive() is k.passive_callback(True)
+        assert mujoco.get_mjcb_passive() is k.passive_callback(AnalyticContact.kernel)
     assert mujoco.get_mjcb_passive() is None
     assert abs(d.qpos[0]) < 1e-12 and abs(d.qvel[0]) < 1e-12
     assert abs(d0.qvel[0]) > 1e-3  # the simulation without contact got no contact force

@@ -7,12 +7,14 @@ numba. Every function here is compiled once and cached on disk (numba ``cache=Tr
 * the callback finds the dispatch table through an external symbol that the JIT linker
   resolves when the cached code is loaded (``llvmlite.binding.add_symbol``), so its machine
   code holds no address of this process;
-* two builds of it: without contact (orbital forces and loads only), and with the analytic
-  contact ``tsrsim.systems.tsr.contact._analytic_kernel``, whose code that build embeds (numba
-  re-validates a cache entry against this file only, so its entry is keyed on a hash of
-  contact.py too: a closure variable of the callback is part of numba's cache key). A run
-  without analytic contact never compiles or loads the contact code; the build with contact
-  serves every registered simulation, with contact or not.
+* a build of it without a load kernel (orbital forces and loads only), and one build per
+  compiled load kernel a system hands it (``"module:attribute"`` of a numba function, e.g. a
+  system's analytic contact: :func:`passive_callback`), whose code that build embeds (numba
+  re-validates a cache entry against this file only, so its entry is keyed on a hash of the
+  kernel's module file too: a closure variable of the callback is part of numba's cache key;
+  a kernel calling compiled code of other files is not re-validated against them). A run
+  without a load kernel never compiles or loads one; a build with a kernel serves every
+  registered simulation, with that kernel or none.
 """
 from __future__ import annotations
 
@@ -37,7 +39,7 @@ CAPACITY = 256
 ROW = 32
 (KEY, NB, NV, CALLS, XIPOS, XIMAT, CVEL, SUBTREE_COM, CONSTS, BODIES, LOADS, WRENCH, ACC, QFRC,
  CDOF, PARENT, ROOT, DOF_BODY, CONTACT, NPLACE, NGEOM, TAB, FTAB, GEOM_XPOS, GEOM_XMAT, OUT,
- CONTRIB) = range(27)
+ CONTRIB, NOUT) = range(28)
 TABLE = np.zeros((CAPACITY + 1, ROW), dtype=np.int64)
 _SYMBOL = "tsrsim_external_forces_table"
 _ll.add_symbol(_SYMBOL, TABLE.ctypes.data)
@@ -184,14 +186,13 @@ def _table(typingctx):
     return types.voidptr(), codegen
 
 
-def _build(fingerprint: int, contact: bool):
+def _build(fingerprint: int, kernel):
     # The kernel is a global, not a closure variable: numba keys a cache entry on the pickled
     # closure values, and a pickled dispatcher differs between processes (a miss every time).
-    global _contact_kernel, _contact_cols
+    global _contact_kernel
+    contact = kernel is not None
     if contact:
-        from tsrsim.systems.tsr.contact import _OUT_COLS, _analytic_kernel
-
-        _contact_kernel, _contact_cols = _analytic_kernel, _OUT_COLS
+        _contact_kernel = kernel
 
     @cfunc(types.void(types.voidptr, types.voidptr), nopython=True, cache=True)
     def passive(m, d):  # pragma: no cover - native
@@ -225,7 +226,7 @@ def _build(fingerprint: int, contact: bool):
             _contact_kernel(
                 carray(_ptr(row[TAB]), (npl, 7), np.int64), carray(_ptr(row[FTAB]), (npl, 19), np.float64),
                 carray(_ptr(row[GEOM_XPOS]), (ng, 3), np.float64), carray(_ptr(row[GEOM_XMAT]), (ng, 9), np.float64),
-                xipos, cvel, subtree_com, carray(_ptr(row[OUT]), (npl, _contact_cols), np.float64), contrib,
+                xipos, cvel, subtree_com, carray(_ptr(row[OUT]), (npl, row[NOUT]), np.float64), contrib,
             )
             for b in range(nb):
                 for k in range(6):
@@ -242,34 +243,44 @@ def _build(fingerprint: int, contact: bool):
 
 @numba.njit(cache=True)
 def _no_contact(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib):  # pragma: no cover
-    """Stands for the contact kernel in the build without contact."""
+    """Stands for the load kernel in the build without one."""
     return
 
 
-# the build without contact calls this (never: its branch is dead); the build with contact
-# compiles against the contact kernel, set by _build
-_contact_kernel, _contact_cols = _no_contact, 13
+# the build without a kernel calls this (never: its branch is dead); a build with a kernel
+# compiles against it, set by _build
+_contact_kernel = _no_contact
 
 
-def _fingerprint() -> int:
-    """Hash of the other source files whose code the compiled callback embeds."""
-    import tsrsim.systems.tsr.contact
+def _fingerprint(ref: str) -> int:
+    """Hash of the kernel's reference and of its module's source, whose code the build embeds."""
+    import importlib
 
-    digest = hashlib.sha256(Path(tsrsim.systems.tsr.contact.__file__).read_bytes()).digest()
+    module = importlib.import_module(ref.partition(":")[0])
+    digest = hashlib.sha256(ref.encode() + b"\0" + Path(module.__file__).read_bytes()).digest()
     return int.from_bytes(digest[:7], "little") | 1
 
 
-_native = {}  # contact (bool) -> (cfunc, ctypes pointer), built on first use
+_native = {}  # kernel reference (None: no kernel) -> (cfunc, ctypes pointer), built on first use
 
 
-def passive_callback(contact: bool = False):
-    """The native callback as a ctypes function pointer (for ``mujoco.set_mjcb_passive``);
-    ``contact``: the build that also evaluates the analytic contact of the rows that have one."""
-    if contact not in _native:
-        fn = _build(_fingerprint() if contact else 1, contact)  # compiled here, or loaded from the disk cache
+def passive_callback(kernel: str | None = None):
+    """The native callback as a ctypes function pointer (for ``mujoco.set_mjcb_passive``).
+
+    ``kernel``: ``"module:attribute"`` of a compiled load kernel (a ``numba.njit`` function
+    ``(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib)``, its table
+    row written by :class:`tsrsim.core.external_forces.ExternalForces` from the ``load``
+    object the system hands it), or None: the build without one."""
+    if kernel not in _native:
+        if kernel is None:
+            fn = _build(1, None)
+        else:
+            from tsrsim.systems import load
+
+            fn = _build(_fingerprint(kernel), load(kernel))  # compiled here, or loaded from the disk cache
         pointer = ctypes.CFUNCTYPE(None, ctypes.c_void_p, ctypes.c_void_p)(fn.address)
-        _native[contact] = (fn, pointer)
-    return _native[contact][1]
+        _native[kernel] = (fn, pointer)
+    return _native[kernel][1]
 
 
 def installed(current) -> bool:

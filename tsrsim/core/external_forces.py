@@ -173,15 +173,18 @@ def _xipos_offset() -> int:
 _lock = threading.Lock()
 _active = 0  # registered rows; the callback is installed while there is one
 _checked = False  # the layout was checked on a scratch mjData
+_kernel_of: dict[int, str] = {}  # row -> the load kernel it needs (rows with one only)
+_installed_kernel: str | None = None  # the load kernel of the installed build
 
 
-def _register(arrays: dict[int, int | np.ndarray], key: int) -> int:
-    """Write a row of the table (the key last) and install the callback; returns the row."""
+def _register(arrays: dict[int, int | np.ndarray], key: int, kernel: str | None = None) -> int:
+    """Write a row of the table (the key last) and install the callback; returns the row.
+    ``kernel``: the row's compiled load kernel (``"module:attribute"``), or None."""
     global _active
     k = _kernels()
     table = k.TABLE
     with _lock:
-        _install(k, bool(arrays.get(k.CONTACT, 0)))
+        _install(k, kernel)
         free = np.flatnonzero(table[1:, k.KEY] == 0)
         if not free.size:
             raise RuntimeError(f"more than {k.CAPACITY} simulations with external forces at once")
@@ -193,6 +196,8 @@ def _register(arrays: dict[int, int | np.ndarray], key: int) -> int:
         table[r, k.KEY] = key  # last: the row is complete when its key can match
         table[0, 1] = max(int(table[0, 1]), r + 1)
         _active += 1
+        if kernel is not None:
+            _kernel_of[r] = kernel
         return r
 
 
@@ -205,23 +210,31 @@ def _unregister(r: int) -> None:
         used = np.flatnonzero(k.TABLE[1:, k.KEY])
         k.TABLE[0, 1] = int(used[-1]) + 2 if used.size else 1
         _active -= 1
+        _kernel_of.pop(r, None)
         if _active == 0 and k.installed(mujoco.get_mjcb_passive()):
             mujoco.set_mjcb_passive(None)
 
 
-def _install(k, contact: bool) -> None:
-    """Install the native callback (under ``_lock``): the build with contact once a row needs
-    it (it serves the rows without contact too; a step under way in another thread finishes
-    with the build it started with, which serves its own row); check the mjData layout once."""
-    global _checked
+def _install(k, kernel: str | None) -> None:
+    """Install the native callback (under ``_lock``): the build with a load kernel once a row
+    needs it (it serves the rows without one too; a step under way in another thread finishes
+    with the build it started with, which serves its own row); check the mjData layout once.
+    One load kernel at a time: a row needing another one while rows of the first are
+    registered is an error."""
+    global _checked, _installed_kernel
     current = mujoco.get_mjcb_passive()
     if k.installed(current):
-        if not contact or current is k.passive_callback(True):
+        if kernel is None or kernel == _installed_kernel:
             return  # the installed build serves this row
+        busy = sorted(set(_kernel_of.values()))
+        if busy:
+            raise RuntimeError(f"external forces: the load kernel {kernel} cannot run beside {', '.join(busy)} "
+                               "in one process (one compiled load kernel at a time)")
     elif current is not None:
         raise RuntimeError("another passive-force callback is installed: tsrsim's external forces need "
                            "mjcb_passive")
-    callback = k.passive_callback(contact)
+    callback = k.passive_callback(kernel)
+    _installed_kernel = kernel
     k.TABLE[0, 0] = _xipos_offset()
     k.TABLE[0, 1] = max(int(k.TABLE[0, 1]), 1)
     mujoco.set_mjcb_passive(callback)
@@ -248,7 +261,7 @@ class ExternalForces:
     """External body wrenches during a run, installed as MuJoCo's passive callback.
 
     At every evaluation of the dynamics (every RK4 stage) it computes, per body,
-    ``wrench = loads + orbital(state) (+ analytic contact)`` (force at the body's CoM, torque;
+    ``wrench = loads + orbital(state) (+ a system's compiled load, e.g. an analytic contact)`` (force at the body's CoM, torque;
     world axes; kept in :attr:`wrench`) and adds their generalized forces to
     ``qfrc_passive`` with an O(n) subtree accumulation (``_project_wrenches``): the same
     forces ``xfrc_applied`` would give, without MuJoCo's per-body Jacobian. ``loads``
@@ -267,7 +280,10 @@ class ExternalForces:
                  native: bool = True, contact=None):
         self.model = model
         self.data = data
-        #: an analytic contact model (tsrsim.systems.tsr.contact.AnalyticContact) evaluated at every stage
+        #: a system's load model evaluated at every stage (e.g. an analytic contact), or None: it
+        #: offers ``evaluate()`` (Python path), ``contrib`` (nbody, 6), ``kernel`` ("module:attribute"
+        #: of its compiled kernel, :func:`tsrsim.core._external_kernels.passive_callback`) and the
+        #: kernel's arrays ``_tab`` (int64), ``_ftab`` (float64), ``out`` (float64)
         self.contact = contact
         self.loads = np.zeros((model.nbody, 6))
         #: the wrenches of the last evaluation (force, torque per body)
@@ -313,7 +329,7 @@ class ExternalForces:
         if c is not None:
             arrays.update({k.CONTACT: 1, k.NPLACE: c._tab.shape[0], k.NGEOM: d.geom_xpos.shape[0],
                            k.TAB: c._tab, k.FTAB: c._ftab, k.GEOM_XPOS: d.geom_xpos, k.GEOM_XMAT: d.geom_xmat,
-                           k.OUT: c.out, k.CONTRIB: c.contrib})
+                           k.OUT: c.out, k.NOUT: c.out.shape[1], k.CONTRIB: c.contrib})
         for a in arrays.values():
             if isinstance(a, np.ndarray):
                 assert a.flags.c_contiguous and a.dtype in (np.float64, np.int64)
@@ -328,7 +344,8 @@ class ExternalForces:
         if self._row is not None or self._python:
             raise RuntimeError("ExternalForces: already entered")
         if self.native:
-            self._row = _register(self._row_arrays(), self.data.xipos.ctypes.data)
+            kernel = self.contact.kernel if self.contact is not None else None
+            self._row = _register(self._row_arrays(), self.data.xipos.ctypes.data, kernel)
         else:
             with _lock:
                 if mujoco.get_mjcb_passive() is not None:

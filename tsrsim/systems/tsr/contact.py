@@ -710,6 +710,9 @@ class AnalyticContact:
       :meth:`passive` adds the forces to ``qfrc_passive`` from a user's own Python callback.
     """
 
+    #: its compiled kernel, handed to the external-forces callback (tsrsim.core.external_forces)
+    kernel = "tsrsim.systems.tsr.contact:_analytic_kernel"
+
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, places=TSR_PLACES,
                  handle_geom: str = TSR_HANDLE_GEOM, k_g: float = 500.0, k_c: float = 0.0,
                  reference_site: str | None = None):
