@@ -31,7 +31,7 @@ import math
 import mujoco
 import numpy as np
 
-from controllers.base import TSRMeasurement
+from tsrsim.systems.tsr.measurement import TSRMeasurement
 from tsrsim.systems.tsr import contact as contact_models
 from tsrsim.core.system import SystemBase
 from tsrsim.scenario import Scenario
@@ -264,7 +264,7 @@ class TSRSystem(SystemBase):
 
     # -------------------------------------------------------------------- log
     def log_channels(self, log) -> None:
-        from tsrsim.io import schemas
+        from tsrsim.systems.tsr import schemas
 
         log.add_metadata("tsr_physics", {
             "substeps_per_physics_step": str(self.physics_substeps),
