@@ -30,7 +30,7 @@ from dm_env import specs
 
 import controllers
 from tsrsim.core.loop import ABSURD, _FLAG_FINAL, _FLAG_FRAMES, _FLAG_NO_CONTROLLER, Simulation, _StepLog, _within
-from tsrsim.errors import SimulationError
+from tsrsim.errors import ControllerError, SimulationError
 
 #: the controller name an episode's log carries when the agent's action is the command
 AGENT = "agent"
@@ -125,7 +125,7 @@ class Runner:
 
     # ------------------------------------------------------------- episodes
     def reset(self) -> None:
-        self._end_log()
+        self._end_log("interrupted")  # (an episode left before its end)
         sim, system = self.sim, self.system
         if self._ext is None:  # the external forces stay installed for this data until close()
             self._ext = system.external_context(sim.external)
@@ -213,20 +213,21 @@ class Runner:
         """End the episode's log at step k (the state there, the last command held), as the loop does."""
         if self._log is not None and np.all(np.isfinite(self.system.state_vector())):
             self._log.step(self.k * self.dt_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER)
-        self._close_log()
+        self._close_log("failed" if isinstance(self.error, ControllerError) else "diverged")
 
-    def _end_log(self) -> None:
+    def _end_log(self, status: str = "completed") -> None:
         if self._log is not None:
             self._log.step(self.k * self.dt_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER | _FLAG_FINAL)
-            self._close_log()
+            self._close_log(status)
 
-    def _close_log(self) -> None:
+    def _close_log(self, status: str) -> None:
+        """Close the episode's log with the run's end record (its status), as the loop does."""
         if self._log is not None:
-            self._log.close()
+            self.sim._close_log(self._log, status)
             self._log = None
 
     def close(self) -> None:
-        self._end_log()
+        self._end_log("interrupted")  # (an episode left before its end)
         if self._ext is not None:
             self._ext.__exit__(None, None, None)
             self._ext = None
