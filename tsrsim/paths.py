@@ -33,16 +33,23 @@ def bundled_scenarios() -> dict[str, Path]:
     return {p.stem: p for p in sorted(scenarios_dir().glob("*.yaml"))}
 
 
-def resolve_scenario(name_or_path: str | Path) -> Path:
-    """A path as given if it exists, else a bundled scenario by name (with or without .yaml)."""
+def resolve_bundled(name_or_path: str | Path, bundled) -> Path:
+    """A path as given if it exists, else the bundled file of that name (with or without
+    .yaml) from ``bundled()`` (name -> path), else the path as given (its reader reports it
+    missing, naming it)."""
     p = Path(name_or_path)
     if p.exists():
         return p
     stem = p.name[:-5] if p.name.endswith(".yaml") else p.name
-    bundled = bundled_scenarios()
-    if str(name_or_path) in (stem, stem + ".yaml") and stem in bundled:
-        return bundled[stem]
-    return p  # the loader reports it as missing, naming it
+    files = bundled()
+    if str(name_or_path) in (stem, stem + ".yaml") and stem in files:
+        return files[stem]
+    return p
+
+
+def resolve_scenario(name_or_path: str | Path) -> Path:
+    """A path as given if it exists, else a bundled scenario by name (with or without .yaml)."""
+    return resolve_bundled(name_or_path, bundled_scenarios)
 
 
 #: The folder a scenario file's output paths (``log.path``, the default ``<name>_<controller>``)

@@ -45,17 +45,17 @@ def bundled_campaigns() -> dict[str, Path]:
 
 def resolve_campaign(name_or_path: str | Path) -> Path:
     """A path as given if it exists, else a bundled campaign by name (with or without .yaml)."""
-    p = Path(name_or_path)
-    if p.exists():
-        return p
-    stem = p.name[:-5] if p.name.endswith(".yaml") else p.name
-    bundled = bundled_campaigns()
-    if str(name_or_path) in (stem, stem + ".yaml") and stem in bundled:
-        return bundled[stem]
-    return p
+    from tsrsim.paths import resolve_bundled
+
+    return resolve_bundled(name_or_path, bundled_campaigns)
 
 
 # --- dispersions -------------------------------------------------------------------------
+
+def _check_interval(low: float, high: float) -> None:
+    if not high > low:
+        raise ValueError(f"expected high > low, got low {low:g}, high {high:g}")
+
 
 @dataclass(frozen=True, kw_only=True)
 class Uniform:
@@ -66,8 +66,7 @@ class Uniform:
     relative: bool = spec(False, doc="the draw multiplies the base scenario's value of the key")
 
     def __post_init__(self):
-        if not self.high > self.low:
-            raise ValueError(f"expected high > low, got low {self.low:g}, high {self.high:g}")
+        _check_interval(self.low, self.high)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -90,8 +89,7 @@ class TruncatedNormal:
     relative: bool = spec(False, doc="the draw multiplies the base scenario's value of the key")
 
     def __post_init__(self):
-        if not self.high > self.low:
-            raise ValueError(f"expected high > low, got low {self.low:g}, high {self.high:g}")
+        _check_interval(self.low, self.high)
 
 
 @dataclass(frozen=True, kw_only=True)
