@@ -160,3 +160,16 @@ def test_ctrl_c_writes_the_table_and_exits_130(camp_file, reference, tmp_path):
     expected = {f"sample_{row['sample']:06d}.mcap" for row in read_results(out).to_pylist()
                 if row["sample"] not in first and row["status"] != "error" and not row["success"]}
     assert expected and {p.name for p in (out / "logs").glob("*.mcap")} == expected
+
+
+def test_an_interrupted_campaign_leaves_no_worker_process(camp_file, tmp_path):
+    """The local engine's workers are all ended when the campaign is interrupted (its pool
+    replaced multiprocessing.Pool, whose terminate() could hang on a replaced worker)."""
+    import multiprocessing as mp
+
+    def stop_at_first(row):
+        raise KeyboardInterrupt
+
+    with pytest.raises(CampaignInterrupted):
+        run_campaign(load_campaign(camp_file), tmp_path / "stop", workers=2, on_row=stop_at_first)
+    assert mp.active_children() == []

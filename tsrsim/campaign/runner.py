@@ -16,7 +16,7 @@ from pathlib import Path
 from tsrsim.campaign.sampling import samples
 from tsrsim.campaign.spec import Campaign
 from tsrsim.campaign.store import ResultStore
-from tsrsim.campaign.worker import init_worker, run_task
+from tsrsim.campaign.worker import run_task
 from tsrsim.errors import ScenarioError, TsrsimError
 
 ENGINES = ("local", "ray")
@@ -95,17 +95,56 @@ def _check_folder(camp: Campaign, out: Path) -> None:
 
 
 def _local(todo: list[dict], workers: int):
+    """The samples on ``workers`` spawned processes; their rows in completion order.
+
+    Not multiprocessing.Pool: its terminate() can hang for good when its worker handler
+    replaces a worker it has just terminated (seen here when a campaign is interrupted). Here
+    the tasks are fed as rows come back (at most two in flight per worker), every worker exits
+    on its sentinel, and on an interrupt (or when the consumer stops) every worker is
+    terminated and joined, killed after 5 s: no process outlives the campaign."""
     import multiprocessing as mp
 
-    pool = mp.get_context("spawn").Pool(workers, initializer=init_worker)
+    from tsrsim.campaign.worker import worker_loop
+
+    ctx = mp.get_context("spawn")
+    tasks_q, rows_q = ctx.SimpleQueue(), ctx.SimpleQueue()
+    n = max(1, min(workers, len(todo)))
+    procs = [ctx.Process(target=worker_loop, args=(tasks_q, rows_q), daemon=True) for _ in range(n)]
+    for proc in procs:
+        proc.start()
+    pending = iter(todo)
+
+    def feed(k: int) -> None:
+        for _ in range(k):
+            task = next(pending, None)
+            tasks_q.put(task)  # (None: a worker's sentinel)
+
+    finished = False
     try:
-        yield from pool.imap_unordered(run_task, todo, chunksize=1)
-        pool.close()
-    except BaseException:
-        pool.terminate()
-        raise
+        feed(2 * n)
+        for _ in range(len(todo)):
+            while rows_q.empty():
+                if not any(proc.is_alive() for proc in procs):
+                    raise TsrsimError("campaign: every worker process ended before the campaign did "
+                                      f"(exit codes {[proc.exitcode for proc in procs]})")
+                time.sleep(0.02)
+            yield rows_q.get()
+            feed(1)
+        finished = True
     finally:
-        pool.join()
+        if finished:
+            for _ in range(n):
+                tasks_q.put(None)
+            for proc in procs:
+                proc.join(5)
+        for proc in procs:
+            if proc.is_alive():
+                proc.terminate()
+        for proc in procs:
+            proc.join(5)
+            if proc.is_alive():
+                proc.kill()
+                proc.join()
 
 
 def _ray(todo: list[dict], workers: int, address: str | None):

@@ -88,3 +88,14 @@ def init_worker() -> None:
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def worker_loop(tasks, rows) -> None:
+    """A campaign worker process: run each task from ``tasks`` and put its row on ``rows``,
+    until a None (the sentinel)."""
+    init_worker()
+    while True:
+        task = tasks.get()
+        if task is None:
+            return
+        rows.put(run_task(task))
