@@ -218,10 +218,11 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
     n_run = n_ok = 0
     bar = _bar(len(todo_idx)) if progress else None
     checked = False
+    todo = tasks(camp, todo_idx, keep_logs, log_dir)
     try:
-        todo = tasks(camp, todo_idx, keep_logs, log_dir)
         if todo:
             rows = _local(todo, workers) if engine == "local" else _ray(todo, workers, address)
+            # (closed in the finally below: ending the workers must not wait for the garbage collector)
             for row in rows:
                 if row["status"] == "interrupted":  # (a worker stopped from outside): no row, rerun on resume
                     raise KeyboardInterrupt
@@ -241,6 +242,8 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
         raise CampaignInterrupted(f"interrupted: {n_rows} of {camp.n_total} samples in {store.path}; "
                                   f"run the campaign again with --out {out} to run the rest") from None
     finally:
+        if todo:
+            rows.close()  # the engine's workers ended (an interrupt, a bad metric, or the last row)
         if bar is not None:
             bar.close()
     n_rows = store.merge(set_cols)
