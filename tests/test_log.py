@@ -32,6 +32,7 @@ from tsrsim.errors import LogError
 from tsrsim.io.log import RUN_EPOCH_NS, LogWriter, read_log
 from tsrsim.scenario import load_scenario
 from tsrsim.core.loop import Simulation
+from _stalled_disk import STALLED_RUN
 
 REPO = Path(__file__).resolve().parents[1]
 ENV = {**os.environ, "PYTHONPATH": str(REPO)}
@@ -321,25 +322,9 @@ def test_kill_9_loses_at_most_the_last_simulated_second(tmp_path):
     assert "scenario.yaml" in log.attachments
 
 
-_STALL_SCRIPT = """
-import sys, threading, time
-import tsrsim.io.log as L
-real, calls = L._write, [0]
-def write(f, data):
-    calls[0] += 1
-    if calls[0] > 3:  # the disk hangs
-        print("stalled", flush=True)
-        threading.Event().wait()
-    real(f, data)
-L._write = write
-from tsrsim.cli import main
-sys.exit(main(["run", "detumble", "--duration", "3000", "--out", sys.argv[1], "--quiet"]))
-"""
-
-
 def test_a_hung_disk_does_not_keep_ctrl_c_waiting(tmp_path):
     out = tmp_path / "s.mcap"
-    proc = subprocess.Popen([sys.executable, "-c", _STALL_SCRIPT, str(out)], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", STALLED_RUN, str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     assert proc.stdout.readline().strip() == "stalled"
     time.sleep(1.0)  # the queue to the writer thread fills; the simulation waits on it

@@ -467,6 +467,16 @@ class _ImageioWriter:
         self._w.close()
 
 
+def _check_writable(out: Path) -> None:
+    """Create ``out`` (and its folder) empty, or say in one line why it cannot be written."""
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        with open(out, "wb"):
+            pass
+    except OSError as exc:
+        raise RenderInputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+
+
 def open_writer(out, fps: float, size: tuple[int, int]):
     """A frame sink for ``out``: ``.mp4`` (H.264), ``.gif``, ``.png`` (one still), or a directory
     of PNG files (a path without a suffix). Checks the output can be written before any frame."""
@@ -477,12 +487,7 @@ def open_writer(out, fps: float, size: tuple[int, int]):
             import imageio.v2 as imageio
         except ImportError:
             raise RenderInputError(f"--out {out}: writing {suffix} needs imageio: {VIDEO_EXTRA_HINT}") from None
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            with open(out, "wb"):
-                pass
-        except OSError as exc:
-            raise RenderInputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+        _check_writable(out)
         if suffix == ".mp4":
             if size[0] % 2 or size[1] % 2:
                 raise RenderInputError(f"--size: H.264 needs even width and height, got {size[0]}x{size[1]}")
@@ -497,12 +502,7 @@ def open_writer(out, fps: float, size: tuple[int, int]):
             writer = imageio.get_writer(out, format="GIF", mode="I", duration=1000.0 / fps, loop=0)
         return _ImageioWriter(writer)
     if suffix == ".png":
-        try:
-            out.parent.mkdir(parents=True, exist_ok=True)
-            with open(out, "wb"):
-                pass
-        except OSError as exc:
-            raise RenderInputError(f"--out {out}: cannot write there ({exc.strerror})") from None
+        _check_writable(out)
         return _PngFile(out)
     if suffix:
         raise RenderInputError(f"--out {out}: expected a .mp4 or .gif file, a .png still, or a directory for PNG frames")

@@ -13,6 +13,7 @@ import pytest
 
 from _hostile import ENV, assert_one_line, tsrsim_process
 from tsrsim.io.log import read_log
+from _stalled_disk import STALLED_RUN
 
 
 @pytest.mark.parametrize("burst", [("SIGINT",), ("SIGTERM",) * 5, ("SIGHUP",)], ids=["ctrl_c", "sigterm_burst", "sighup"])
@@ -44,26 +45,10 @@ def test_a_sigterm_burst_during_a_run_leaves_a_complete_file(tmp_path):
     assert not read_log(out).truncated
 
 
-_STALL = """
-import sys, threading
-import tsrsim.io.log as L
-real, calls = L._write, [0]
-def write(f, data):
-    calls[0] += 1
-    if calls[0] > 3:
-        print("stalled", flush=True)
-        threading.Event().wait()
-    real(f, data)
-L._write = write
-from tsrsim.cli import main
-sys.exit(main(["run", "detumble", "--duration", "3000", "--out", sys.argv[1], "--quiet"]))
-"""
-
-
 def test_a_stalled_writer_is_left_within_a_second_and_says_what_was_not_written(tmp_path):
     out = tmp_path / "s.mcap"
     out.write_bytes(b"previous")
-    proc = subprocess.Popen([sys.executable, "-c", _STALL, str(out)], stdout=subprocess.PIPE,
+    proc = subprocess.Popen([sys.executable, "-c", STALLED_RUN, str(out)], stdout=subprocess.PIPE,
                             stderr=subprocess.PIPE, text=True, env=ENV)
     assert proc.stdout.readline().strip() == "stalled"
     time.sleep(1.0)

@@ -86,7 +86,7 @@ def run_variants(scenario: str, variants, out_dir: Path, base_overrides=(), echo
     for label, sc in load_variants(scenario, variants, base_overrides, duration):
         path = out_dir / f"{sc.name}_{label.replace('=', '_')}.mcap"
         res = Simulation(sc).run(path)
-        m = summarize(path)
+        m = dict(res.summary) if res.summary is not None else summarize(path)  # (computed during the run)
         m["variant"] = label
         m["status"] = res.status
         m["log"] = str(path)

@@ -86,14 +86,14 @@ def _line(v, res, m) -> str:
 
 
 def run_matrix(variants, runs_dir: Path, duration: float | None, echo=print, line=_line) -> list[dict]:
-    """Run every variant (logged into ``runs_dir``) and summarise it from its log."""
+    """Run every variant (logged into ``runs_dir``) with its summary (computed during the run)."""
     rows = []
     for v in variants:
         overrides = list(v.overrides) + ([f"duration_s={duration}"] if duration else [])
         sc = load_scenario(v.scenario, overrides)
         path = runs_dir / f"{v.stem}.mcap"
         res = Simulation(sc).run(path)
-        m = summarize(path)
+        m = dict(res.summary) if res.summary is not None else summarize(path)  # (computed during the run)
         m.update(variant=v, status=res.status, t_end=res.t_end,
                  error=str(res.error) if res.error else "", wall_s=res.wall_time_s)
         echo(line(v, res, m))

@@ -149,7 +149,7 @@ def run_limited(variants, runs_dir: Path, duration: float | None, echo=print) ->
         limit = sim.system.torque_limit
         path = runs_dir / f"{v.stem}.mcap"
         res = sim.run(path)
-        m = summarize(path)
+        m = dict(res.summary) if res.summary is not None else summarize(path)  # (computed during the run)
         log = read_log(path)
         t, L = log.series("/dual_arm/momentum", "L_z")
         t, L = np.asarray(t, dtype=float), np.asarray(L, dtype=float)
