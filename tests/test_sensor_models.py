@@ -260,9 +260,7 @@ def test_environment_sees_the_models():
         first = runner.meas.q.copy()
         qs = []
         while not runner.done():
-            runner.before_step(np.zeros(runner.n_u))
-            runner.physics_step()
-            runner.after_step()
+            runner.step(np.zeros(runner.n_u))
             qs.append(runner.meas.q.copy())
         ep.append(qs)
         # one period late: the first step's measurement is still the initial one

@@ -69,37 +69,45 @@ def _within(u, bound):
 
 
 # MuJoCo's warning callback is process-global: one router, installed while runs are under
-# way, hands each warning to the run of the thread that raised it (several runs may share
-# the process, in threads; docs/decisions/0221-per-data-passive-dispatch.md).
-_warning_sinks = threading.local()
+# way, hands each warning to the list of the thread that raised it, shared by that thread's
+# runs (several runs may share the process, in threads, and a thread may step several runs in
+# turn, each checking the list right after its own physics; docs/decisions/0221-per-data-passive-dispatch.md).
 _warning_lock = threading.Lock()
-_warning_runs = [0, None]  # runs under way, the handler installed before the first
+_warning_sinks: dict[int, list] = {}  # thread id -> [runs under way, the list]
+_warning_previous = [None]  # the handler installed before the first run
 
 
 def _route(msg) -> None:
-    sink = getattr(_warning_sinks, "sink", None)
+    sink = _warning_sinks.get(threading.get_ident())
     if sink is not None:
-        sink.append(str(msg).strip())
-    elif _warning_runs[1] is not None:
-        _warning_runs[1](msg)
+        sink[1].append(str(msg).strip())
+    elif _warning_previous[0] is not None:
+        _warning_previous[0](msg)
     else:
         print(f"WARNING: {msg}", file=sys.stderr)
 
 
-def _warning_route(sink: list | None) -> None:
-    """Collect this thread's MuJoCo warnings into ``sink`` (a run starts), or stop (None)."""
+def _warning_route(on: bool, sink: list | None = None) -> list:
+    """A run starts (``on``): the list that collects this thread's MuJoCo warnings; or the run
+    of ``sink`` (that list) ends."""
     with _warning_lock:
-        if sink is not None:
-            if _warning_runs[0] == 0:
-                _warning_runs[1] = mujoco.get_mju_user_warning()
+        if on:
+            if not _warning_sinks:
+                _warning_previous[0] = mujoco.get_mju_user_warning()
                 mujoco.set_mju_user_warning(_route)
-            _warning_runs[0] += 1
-        else:
-            _warning_runs[0] -= 1
-            if _warning_runs[0] == 0:
-                mujoco.set_mju_user_warning(_warning_runs[1])
-                _warning_runs[1] = None
-        _warning_sinks.sink = sink
+            entry = _warning_sinks.setdefault(threading.get_ident(), [0, []])
+            entry[0] += 1
+            return entry[1]
+        for ident, entry in list(_warning_sinks.items()):  # (it may end in another thread)
+            if entry[1] is sink:
+                entry[0] -= 1
+                if entry[0] == 0:
+                    del _warning_sinks[ident]
+                break
+        if not _warning_sinks:
+            mujoco.set_mju_user_warning(_warning_previous[0])
+            _warning_previous[0] = None
+        return sink
 
 
 def _in_step(t: float, period: float) -> str:
@@ -387,18 +395,32 @@ class Simulation:
         return SimulationError(t, f"MuJoCo warning {_WARNING_NAMES.get(chosen, str(chosen))}",
                                f"{where}: {message}")
 
-    def _on_warning(self, t: float, period: float) -> None:
+    def _on_warning(self, t: float, period: float) -> SimulationError | None:
         """MuJoCo reported a warning (the callback: ``self._warnings`` not empty) during the
-        step from ``t``: raise its SimulationError if it was counted; a message that no
-        counter backs (not one of MuJoCo's simulation warnings) is kept, and the run goes on."""
+        step from ``t``: its SimulationError if it was counted; a message that no counter
+        backs (not one of MuJoCo's simulation warnings) is kept, and the run goes on (None)."""
         self._warning_messages.extend(self._warnings)
         self._warnings.clear()
-        err = self._warning_error(t, _in_step(t, period))
-        if err is not None:
-            raise err
+        return self._warning_error(t, _in_step(t, period))
 
     def _state_names(self):
         return self.system.state_names
+
+    def start(self, log_path: str | Path | None = None, duration: float | None = None, *,
+              record_states: bool = False, controller_timeout_s: float | None = CONTROLLER_TIMEOUT_S,
+              residual: bool = False, initialize=None, stream: int = 0) -> "Run":
+        """Begin a run from the initial state: the :class:`Run`, to be stepped one control
+        period at a time and finished (:meth:`run` is this, a loop over its steps and its end).
+
+        Args (as :meth:`run`), and:
+          residual: an action given to :meth:`Run.step` is added to the controller's command
+            (else it replaces it).
+          initialize: ``initialize(system)`` called after the system's reset, before the
+            controller's (a perturbed initial state), or None.
+          stream: the sensor and actuator models' random stream (tsrsim.core.sensors).
+        """
+        return Run(self, log_path, duration, record_states=record_states, controller_timeout_s=controller_timeout_s,
+                   residual=residual, initialize=initialize, stream=stream)
 
     def run(self, log_path: str | Path | None = None, duration: float | None = None, *,
             progress=None, record_states: bool = False,
@@ -419,131 +441,227 @@ class Simulation:
 
         sc = self.scenario
         duration = sc.duration_s if duration is None else float(duration)
-        n_steps = int(np.floor(duration / sc.control.period_s + 1e-9))
-        dt_ns = int(round(sc.control.period_s * 1e9))  # the clock: step k starts at k * dt_ns ns
-        period = dt_ns / 1e9
-        substeps = sc.substeps
-        m, d = self.model, self.data
-        system, controller = self.system, self.controller
-        system.reset()
-        controller.reset()
-        log = None
-        status, error = "completed", None
-        frame_every = max(1, int(round(1.0 / (sc.log.frame_rate_hz * sc.control.period_s))))
-        progress_every = max(1, n_steps // 100)
-        states = [] if record_states else None
+        dt_ns = int(round(sc.control.period_s * 1e9))
         t0_wall = time.perf_counter()
-        k = 0
-        u = np.zeros(len(system.actuator_names))
-        # The one optional controller hook: told the saturated command, which is what acted.
-        record_applied = getattr(controller, "record_applied", None)
-        # MuJoCo prints its warnings to stderr; collect them for one clear message instead.
-        # mj_warning calls this for a warning whose counter is 0 (its first): with the counters
-        # zero at the start (checked), every warning of the run comes through it, so a
-        # non-empty list is the loop's per-step test.
-        self._warnings = []
-        self._warning_messages = []
-        _warning_route(self._warnings)
+        run, status, summary = None, "completed", None
         try:
             # Signal handlers can only be set from the main thread: a run in another thread
             # leaves SIGTERM to the main thread's handler.
             main = threading.current_thread() is threading.main_thread()
-            with mcaplog.install_sigterm_handler() if main else contextlib.nullcontext(), \
-                    system.external_context(self.external):
-                mujoco.mj_forward(m, d)
-                if log_path is not None:
-                    log_path = Path(log_path)
-                    log_path.parent.mkdir(parents=True, exist_ok=True)
-                    log = _StepLog(self, self._open_log(log_path))
-                # The forward pass after the physics steps serves the measurement (if the
-                # system needs it) and the log (if the system's log reads forward quantities).
-                forward = system.needs_forward(controller) or (log is not None and system.log_needs_forward)
-
-                def stop(k_stop: int, u_held, err) -> None:
-                    """End the log with the state at step ``k_stop`` (where ``err`` arose, the
-                    controller's command not applied) and the command held, then raise."""
-                    if log is not None and np.all(np.isfinite(system.state_vector())):
-                        log.step(k_stop * dt_ns, u_held, _FLAG_FRAMES | _FLAG_NO_CONTROLLER)
-                    if states is not None:
-                        states.append(system.state_vector())
-                    raise err
-
-                # The initial state, and warnings before the first step (the counters must start at 0).
-                err = self._warning_error(0.0, "before the first step") or self._bad_state(0.0)
-                if err is not None:
-                    stop(0, u, err)
-                measure, apply = system.measure, system.apply
-                if self.errors is not None:  # the controller sees the modelled sensors and actuators
-                    measure, apply = self.errors.wrap(measure, apply, log.log if log is not None else None, dt_ns)
-                meas = measure(0.0)
-                # Hot loop: names bound once (a few microseconds a step matter here).
-                before, control, physics = system.before_control, controller.step, system.step
-                within, ndarray, warned, mj_forward = _within, np.ndarray, self._warnings, mujoco.mj_forward
-                log_step = log.step if log is not None else None
-                frames_flag = _FLAG_FRAMES
-                ushape, clock = u.shape, time.perf_counter
-                budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
-                for k in range(n_steps):
-                    t_ns = k * dt_ns
-                    t = t_ns / 1e9
-                    before(t)
-                    w0 = clock()
-                    try:
-                        cmd = control(t, meas)
-                    except Exception as exc:  # (a user's law: reported with its name, the log kept)
-                        stop(k, u, self._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
-                    if clock() - w0 > budget:
-                        stop(k, u, self._controller_error(
-                            t, f"step took {clock() - w0:.3g} s of wall time (limit {budget:g} s)"))
-                    if type(cmd) is not ndarray or cmd.shape != ushape or not within(cmd, ABSURD):
-                        err = self._command_error(t, cmd)
-                        if err is not None:
-                            stop(k, u, err)
-                    u = apply(cmd)
-                    if record_applied is not None:
-                        record_applied(u)
-                    if log_step is not None:
-                        log_step(t_ns, u, frames_flag if k % frame_every == 0 else 0)
-                    if states is not None:
-                        states.append(system.state_vector())
-                    physics(substeps)
-                    if forward:
-                        mj_forward(m, d)
-                    if warned:  # MuJoCo warned during this step's physics: stops at t (see _on_warning)
-                        self._on_warning(t, period)
-                    meas = measure((t_ns + dt_ns) / 1e9)
-                    if progress is not None and k % progress_every == 0:
-                        progress((t_ns + dt_ns) / 1e9, duration)
-                k = n_steps
-                # The final state, with the last command shown as held.
-                if log is not None:
-                    # The controller has not seen this state: no controller message for it.
-                    log.step(n_steps * dt_ns, u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER | _FLAG_FINAL)
-                if states is not None:
-                    states.append(system.state_vector())
-                self._warning_messages.extend(self._warnings)
-                err = self._warning_error(n_steps * dt_ns / 1e9, "by the end")  # (each step was checked: a guard)
-                if err is not None:
-                    raise err
-        except SimulationError as exc:
-            status, error = ("failed" if isinstance(exc, ControllerError) else "diverged"), exc
+            with mcaplog.install_sigterm_handler() if main else contextlib.nullcontext():
+                run = self.start(log_path, duration, record_states=record_states,
+                                 controller_timeout_s=controller_timeout_s)
+                if run.error is None:
+                    step, n_steps = run.step, run.n_steps
+                    progress_every = max(1, n_steps // 100)
+                    for k in range(n_steps):
+                        if not step():
+                            break
+                        if progress is not None and k % progress_every == 0:
+                            progress((k + 1) * dt_ns / 1e9, duration)
+                    else:
+                        run.end()
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
         except BaseException:
             status = "failed"  # (in the log's end record; the exception goes on)
             raise
         finally:
-            _warning_route(None)
-            summary = self._close_log(log, status) if log is not None else None
+            if run is not None:
+                summary = run.finish(status, last_state=False)
+        k = run.k if run is not None else 0
         t_end = k * dt_ns / 1e9
         if progress is not None:
             progress(t_end, duration)
+        states = run.states if run is not None else None
         return RunResult(
-            scenario=sc, controller=sc.controller.name, status=status,
+            scenario=sc, controller=sc.controller.name, status=run.status if run is not None else status,
             t_end=t_end, n_control_steps=k,
             wall_time_s=time.perf_counter() - t0_wall, log_path=Path(log_path) if log_path else None,
-            error=error, states=np.array(states) if states is not None else None, _summary=summary,
+            error=run.error if run is not None else None,
+            states=np.array(states) if states is not None else None, _summary=summary,
         )
+
+
+class Run:
+    """One run under way (:meth:`Simulation.start`): the one implementation of the control step.
+
+    Each :meth:`step` is one control period (module docstring); :meth:`end` logs and checks
+    the final state; :meth:`finish` ends the run (the log's end record, the summary). After
+    a step that stopped the run (divergence, a controller's fault: ``error``, ``status``),
+    its state and the command held are logged and only :meth:`finish` remains.
+
+    Attributes: ``k`` (control steps done), ``meas`` (the measurement the controller sees
+    next), ``u`` (the last applied command), ``command`` (the last command before the
+    actuators), ``status`` (None while under way), ``error``, ``states`` (if recorded).
+    """
+
+    def __init__(self, sim: Simulation, log_path, duration, *, record_states, controller_timeout_s,
+                 residual, initialize, stream):
+        sc = self.scenario = sim.scenario
+        self.sim = sim
+        self.duration = sc.duration_s if duration is None else float(duration)
+        self.n_steps = int(np.floor(self.duration / sc.control.period_s + 1e-9))
+        self.dt_ns = dt_ns = int(round(sc.control.period_s * 1e9))  # the clock: step k starts at k * dt_ns ns
+        self.period = dt_ns / 1e9
+        self.substeps = sc.substeps
+        self.residual = residual
+        system, controller = self.system, self.controller = sim.system, sim.controller
+        self.m, self.d = sim.model, sim.data
+        system.reset()
+        if initialize is not None:
+            initialize(system)
+        controller.reset()
+        self.log = None
+        self.k, self.status, self.error, self.summary = 0, None, None, None
+        self._ended = self.closed = False
+        self.frame_every = max(1, int(round(1.0 / (sc.log.frame_rate_hz * sc.control.period_s))))
+        self.states = [] if record_states else None
+        self.u = np.zeros(len(system.actuator_names))
+        self.command = self.u
+        # The one optional controller hook: told the saturated command, which is what acted.
+        self.record_applied = getattr(controller, "record_applied", None)
+        # MuJoCo prints its warnings to stderr; collect them for one clear message instead.
+        # mj_warning calls this for a warning whose counter is 0 (its first): with the counters
+        # zero at the start (checked), every warning of the run comes through it, so a
+        # non-empty list is the step's test (the list is shared by this thread's runs: each
+        # checks it right after its own physics).
+        sim._warnings = self.warned = _warning_route(True)
+        sim._warning_messages = []
+        self._external = system.external_context(sim.external)
+        self._external.__enter__()
+        try:
+            mujoco.mj_forward(self.m, self.d)
+            if log_path is not None:
+                log_path = Path(log_path)
+                log_path.parent.mkdir(parents=True, exist_ok=True)
+                self.log = _StepLog(sim, sim._open_log(log_path))
+            self.log_path = log_path
+            # The forward pass after the physics steps serves the measurement (if the
+            # system needs it) and the log (if the system's log reads forward quantities).
+            self.forward = system.needs_forward(controller) or (self.log is not None and system.log_needs_forward)
+            # Hot path: names bound once (a few microseconds a step matter here).
+            self.before, self.control, self.physics = system.before_control, controller.step, system.step
+            self.log_step = self.log.step if self.log is not None else None
+            self.ushape = self.u.shape
+            self.budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
+            # The initial state, and warnings before the first step (the counters must start at 0).
+            err = sim._warning_error(0.0, "before the first step") or sim._bad_state(0.0)
+            if err is not None:
+                self.measure, self.apply = system.measure, system.apply
+                self.meas = system.measure(0.0)  # (for an environment's observation; not logged)
+                self._stop(err)
+                return
+            measure, apply = system.measure, system.apply
+            if sim.errors is not None:  # the controller sees the modelled sensors and actuators
+                measure, apply = sim.errors.wrap(measure, apply, self.log.log if self.log is not None else None,
+                                                 dt_ns, stream=stream)
+            self.measure, self.apply = measure, apply
+            self.meas = measure(0.0)
+        except BaseException as exc:
+            from tsrsim.io.log import Terminated
+
+            self._close("interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed")
+            raise
+
+    def step(self, action: np.ndarray | None = None) -> bool:
+        """Control step ``k``: the controller's command (``action``, a float array of the
+        actuators' shape: added to it in residual mode, else the command itself), checked,
+        through the actuators, logged; the physics; the forward pass; MuJoCo's warnings; the
+        next measurement. False if the run stopped at this step (``error``, ``status``)."""
+        k = self.k
+        t_ns = k * self.dt_ns
+        t = t_ns / 1e9
+        self.before(t)
+        if action is None or self.residual:
+            clock = time.perf_counter
+            w0 = clock()
+            try:
+                cmd = self.control(t, self.meas)
+            except Exception as exc:  # (a user's law: reported with its name, the log kept)
+                return self._stop(self.sim._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
+            if clock() - w0 > self.budget:
+                return self._stop(self.sim._controller_error(
+                    t, f"step took {clock() - w0:.3g} s of wall time (limit {self.budget:g} s)"))
+            if action is not None:
+                cmd = cmd + action
+        else:
+            cmd = action
+        if type(cmd) is not np.ndarray or cmd.shape != self.ushape or not _within(cmd, ABSURD):
+            err = self.sim._command_error(t, cmd)
+            if err is not None:
+                return self._stop(err)
+        self.command = cmd
+        self.u = u = self.apply(cmd)
+        if self.record_applied is not None:
+            self.record_applied(u)
+        if self.log_step is not None:
+            self.log_step(t_ns, u, _FLAG_FRAMES if k % self.frame_every == 0 else 0)
+        if self.states is not None:
+            self.states.append(self.system.state_vector())
+        self.physics(self.substeps)
+        if self.forward:
+            mujoco.mj_forward(self.m, self.d)
+        if self.warned:  # MuJoCo warned during this step's physics: stops at t (see Simulation._on_warning)
+            err = self.sim._on_warning(t, self.period)
+            if err is not None:
+                return self._stop(err)
+        self.k = k + 1
+        self.meas = self.measure((t_ns + self.dt_ns) / 1e9)
+        return True
+
+    def _stop(self, err: SimulationError) -> bool:
+        """End the log with the state at step ``k`` (where ``err`` arose, the controller's
+        command not applied) and the command held; the run stops there."""
+        if self.log is not None and np.all(np.isfinite(self.system.state_vector())):
+            self.log.step(self.k * self.dt_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER)
+        if self.states is not None:
+            self.states.append(self.system.state_vector())
+        self.error, self.status = err, ("failed" if isinstance(err, ControllerError) else "diverged")
+        return False
+
+    def end(self) -> None:
+        """The final state, with the last command shown as held, logged (the controller has
+        not seen it: no controller message) and recorded; MuJoCo's warnings checked (a guard:
+        each step was checked). Once; nothing after a stop."""
+        if self._ended or self.error is not None:
+            return
+        self._ended = True
+        t_ns = self.k * self.dt_ns
+        if self.log is not None:
+            self.log.step(t_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER | _FLAG_FINAL)
+        if self.states is not None:
+            self.states.append(self.system.state_vector())
+        sim = self.sim
+        sim._warning_messages.extend(self.warned)
+        self.warned.clear()
+        err = sim._warning_error(t_ns / 1e9, "by the end")
+        if err is not None:
+            self.error, self.status = err, "diverged"
+
+    def finish(self, status: str = "completed", *, last_state: bool = True) -> dict | None:
+        """End the run (once): the final state (:meth:`end`, unless ``last_state`` is False,
+        e.g. after an interruption) and the log closed with the run's end record: ``status``
+        ("completed", "interrupted", "failed"), or the stop's. The summary (None without a log)."""
+        if self.closed:
+            return self.summary
+        try:
+            if last_state:
+                self.end()
+        except BaseException:
+            self._close("failed")
+            raise
+        return self._close(self.status if self.error is not None else status)
+
+    def _close(self, status: str) -> dict | None:
+        self.closed, self.status = True, status
+        try:
+            _warning_route(False, self.warned)
+            self._external.__exit__(None, None, None)
+        finally:
+            if self.log is not None:
+                self.summary = self.sim._close_log(self.log, status)
+        return self.summary
 
 
 def run_scenario(scenario: Scenario, log_path=None, **kw) -> RunResult:

@@ -2,14 +2,15 @@
 dm_control's RL API (:class:`dm_control.rl.control.Environment` with a :class:`Physics` and a
 :class:`Task`).
 
-Nothing here simulates on its own: the pieces are the loop's (:class:`tsrsim.core.loop.
-Simulation` builds the system, the external forces and the bundled controller; its checks stop
-a diverging episode; its log writer logs an episode as ``tsrsim run`` logs a run), and each
-control period calls the system exactly as the loop does (:mod:`tsrsim.core.system`)::
+Nothing here simulates on its own: each episode is a run of the loop
+(:meth:`tsrsim.core.loop.Simulation.start`), and each environment step is that run's one
+control step (:meth:`tsrsim.core.loop.Run.step`) with the agent's action, the same code as
+``tsrsim run``'s (its checks stop a diverging episode; its log writer logs an episode as
+``tsrsim run`` logs a run)::
 
     system.before_control(t)
     u = system.apply(action [+ bundled_controller.step(t, measurement)])
-    system.step(substeps)                  # Physics.step
+    system.step(substeps)
     measurement = system.measure(t + period)
 
 with the loop's integer-nanosecond clock. Several environments coexist in one process (the
@@ -26,11 +27,12 @@ import numpy as np
 from dm_control.mujoco import engine
 from dm_control.mujoco.wrapper import core as wrapper
 from dm_control.rl import control
+import dm_env
 from dm_env import specs
 
 import controllers
-from tsrsim.core.loop import ABSURD, _FLAG_FINAL, _FLAG_FRAMES, _FLAG_NO_CONTROLLER, Simulation, _StepLog, _within
-from tsrsim.errors import ControllerError, SimulationError
+from tsrsim.core.loop import Run, Simulation
+from tsrsim.errors import SimulationError
 
 #: the controller name an episode's log carries when the agent's action is the command
 AGENT = "agent"
@@ -80,7 +82,9 @@ class _Agent:
 
 
 class Runner:
-    """One simulation stepped by an environment (shared by the dm_env and Gymnasium ones).
+    """One simulation stepped by an environment (shared by the dm_env and Gymnasium ones):
+    each episode is a :class:`tsrsim.core.loop.Run` of the simulation, the loop's own control
+    step driven one period at a time with the agent's action.
 
     Args:
       simulation: the built :class:`Simulation` of the scenario.
@@ -109,128 +113,82 @@ class Runner:
         self.substeps = sc.substeps
         self.qvel_noise = float(qvel_noise)
         self.log_path = log_path
-        self.forward = sys_.needs_forward(self.controller) or (log_path is not None and sys_.log_needs_forward)
-        self.frame_every = max(1, int(round(1.0 / (sc.log.frame_rate_hz * sc.control.period_s))))
         self.rng = np.random.default_rng()
         self.episode = -1
-        self._ext = None
-        self._log = None
-        self.k = 0
-        self.error: SimulationError | None = None
-        self.u = np.zeros(self.n_u)
-        self.meas = sys_.measure(0.0)  # (the Simulation reset the system: the specs need one)
+        self.run: Run | None = None
+        sys_.needs_forward(self.controller)  # (what the system measures for this controller, as a run's start)
+        self._meas0 = sys_.measure(0.0)  # (the Simulation reset the system: the specs need one)
+        self._u0 = np.zeros(self.n_u)
         self.last_log_path: Path | None = None
-        simulation._warning_messages = []
-        self._warned = sys_.data.warning.number  # (a view of MjData's counters)
+        self._shape = (self.n_u,)
 
-    # ------------------------------------------------------------- episodes
-    def reset(self) -> None:
-        self._end_log("interrupted")  # (an episode left before its end)
-        sim, system = self.sim, self.system
-        if self._ext is None:  # the external forces stay installed for this data until close()
-            self._ext = system.external_context(sim.external)
-            self._ext.__enter__()
-        system.reset()
-        if self.qvel_noise > 0.0:
-            d = system.data
-            d.qvel[:] += self.rng.normal(0.0, self.qvel_noise, size=d.qvel.shape)
-        self.controller.reset()
-        mujoco.mj_forward(system.model, system.data)
-        self.k, self.error = 0, None
-        self.u = np.zeros(self.n_u)
-        self.episode += 1
-        if self.log_path is not None:
-            path = Path(str(self.log_path).format(episode=self.episode))
-            path.parent.mkdir(parents=True, exist_ok=True)
-            self._log = _StepLog(sim, sim._open_log(path))
-            self.last_log_path = path
-        self.error = sim._warning_error(0.0, "before the first step") or sim._bad_state(0.0)
-        self._measure, self._apply = system.measure, system.apply
-        if sim.errors is not None:  # the scenario's sensor and actuator models (tsrsim.core.sensors)
-            self._measure, self._apply = sim.errors.wrap(
-                system.measure, system.apply, self._log.log if self._log is not None else None, self.dt_ns,
-                stream=self.episode)
-        self.meas = self._measure(0.0)
-        self.task.reset(self)
+    # The episode's run: its step count, measurement, commands and stop.
+    @property
+    def k(self) -> int:
+        return 0 if self.run is None else self.run.k
+
+    @property
+    def meas(self):
+        return self._meas0 if self.run is None else self.run.meas
+
+    @property
+    def u(self) -> np.ndarray:
+        return self._u0 if self.run is None else self.run.u
+
+    @property
+    def command(self) -> np.ndarray:
+        return self._u0 if self.run is None else self.run.command
+
+    @property
+    def error(self) -> SimulationError | None:
+        return None if self.run is None else self.run.error
 
     @property
     def t(self) -> float:
         return self.k * self.dt_ns / 1e9
 
-    def before_step(self, action) -> None:
-        """The command of control step k (the action, plus the bundled law's in residual mode),
-        checked as the loop checks it, applied and logged."""
-        if self.error is not None:
-            return
-        t_ns = self.k * self.dt_ns
-        t = t_ns / 1e9
-        self.system.before_control(t)
+    # ------------------------------------------------------------- episodes
+    def _perturb(self, system) -> None:
+        if self.qvel_noise > 0.0:
+            d = system.data
+            d.qvel[:] += self.rng.normal(0.0, self.qvel_noise, size=d.qvel.shape)
+
+    def reset(self) -> None:
+        if self.run is not None:
+            self.run.finish("interrupted")  # (an episode left before its end; nothing if it ended)
+        self.episode += 1
+        path = None
+        if self.log_path is not None:
+            path = Path(str(self.log_path).format(episode=self.episode))
+            self.last_log_path = path
+        self.run = self.sim.start(path, None, residual=self.residual, initialize=self._perturb, stream=self.episode)
+        if self.run.error is not None:  # a bad initial state: the episode is over
+            self.run.finish()
+        self.task.reset(self)
+
+    def step(self, action) -> None:
+        """One control period with ``action`` (the loop's step: :meth:`tsrsim.core.loop.Run.step`),
+        then the task's update; the episode's log ends with the episode. Nothing once it has ended."""
+        run = self.run
         a = np.asarray(action, dtype=np.float64)
-        if a.shape != (self.n_u,):
+        if a.shape != self._shape:
             raise ValueError(f"action: expected shape ({self.n_u},) ({', '.join(self.system.actuator_names)}), "
                              f"got {a.shape}")
-        cmd = self.controller.step(t, self.meas) + a if self.residual else a
-        if not _within(cmd, ABSURD):
-            self.error = self.sim._command_error(t, cmd)
-            if self.error is not None:
-                self._stop()
-                return
-        self.command = cmd
-        self.u = self._apply(cmd)
-        rec = getattr(self.controller, "record_applied", None)
-        if rec is not None:
-            rec(self.u)
-        if self._log is not None:
-            self._log.step(t_ns, self.u, _FLAG_FRAMES if self.k % self.frame_every == 0 else 0)
-
-    def physics_step(self) -> None:
-        """The physics of one control period, the forward pass, MuJoCo's warnings checked."""
-        if self.error is not None:
+        if run.closed:
             return
-        system, d = self.system, self.system.data
-        system.step(self.substeps)
-        if self.forward:
-            mujoco.mj_forward(system.model, d)
-        if self._warned.any():  # MuJoCo's warning counters (zeroed at reset)
-            self.error = self.sim._warning_error(self.t, f"in the control step from t = {self.t:.9g} s")
-            if self.error is not None:
-                self._stop()
-                return
-
-    def after_step(self) -> None:
-        if self.error is not None:
+        if not run.step(a):
+            run.finish()
             return
-        self.k += 1
-        self.meas = self._measure(self.k * self.dt_ns / 1e9)
         self.task.after_step(self)
-        if self.done():
-            self._end_log()
+        if run.k >= self.n_steps or self.task.terminal(self):
+            run.finish()
 
     def done(self) -> bool:
         return self.error is not None or self.k >= self.n_steps or self.task.terminal(self)
 
-    def _stop(self) -> None:
-        """End the episode's log at step k (the state there, the last command held), as the loop does."""
-        if self._log is not None and np.all(np.isfinite(self.system.state_vector())):
-            self._log.step(self.k * self.dt_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER)
-        self._close_log("failed" if isinstance(self.error, ControllerError) else "diverged")
-
-    def _end_log(self, status: str = "completed") -> None:
-        if self._log is not None:
-            self._log.step(self.k * self.dt_ns, self.u, _FLAG_FRAMES | _FLAG_NO_CONTROLLER | _FLAG_FINAL)
-            self._close_log(status)
-
-    def _close_log(self, status: str) -> None:
-        """Close the episode's log with the run's end record (its status), as the loop does."""
-        if self._log is not None:
-            self.sim._close_log(self._log, status)
-            self._log = None
-
     def close(self) -> None:
-        self._end_log("interrupted")  # (an episode left before its end)
-        if self._ext is not None:
-            self._ext.__exit__(None, None, None)
-            self._ext = None
+        if self.run is not None:
+            self.run.finish("interrupted")  # (an episode left before its end; nothing if it ended)
 
 
 class Physics(engine.Physics):
@@ -244,7 +202,7 @@ class Physics(engine.Physics):
         return phys
 
     def step(self, nstep: int = 1) -> None:
-        self._runner.physics_step()
+        self._runner.system.step(nstep)
 
     def timestep(self) -> float:
         return self._runner.sim.scenario.physics.timestep_s
@@ -279,10 +237,7 @@ class Task(control.Task):
         self.runner.reset()
 
     def before_step(self, action, physics) -> None:
-        self.runner.before_step(action)
-
-    def after_step(self, physics) -> None:
-        self.runner.after_step()
+        self.runner.step(action)  # the whole control period (Environment.step: no physics.step after it)
 
     def action_spec(self, physics):
         lo, hi = self.runner.task.action_bounds(self.runner)
@@ -316,6 +271,24 @@ class Environment(control.Environment):
     def __init__(self, runner: Runner, seed=None):
         self.runner = runner
         super().__init__(Physics.of(runner), Task(runner, seed), n_sub_steps=runner.substeps)
+
+    def step(self, action) -> dm_env.TimeStep:
+        """dm_control's step, with the control period made by the loop's step (the task's
+        ``before_step``) instead of a separate ``physics.step``."""
+        if self._reset_next_step:
+            return self.reset()
+        task, physics = self._task, self._physics
+        task.before_step(action, physics)
+        reward = task.get_reward(physics)
+        observation = task.get_observation(physics)
+        if self._flat_observation:
+            observation = control.flatten_observation(observation)
+        self._step_count += 1
+        discount = 1.0 if self._step_count >= self._step_limit else task.get_termination(physics)
+        if discount is not None:
+            self._reset_next_step = True
+            return dm_env.TimeStep(dm_env.StepType.LAST, reward, discount, observation)
+        return dm_env.TimeStep(dm_env.StepType.MID, reward, 1.0, observation)
 
     def close(self) -> None:
         self.runner.close()
