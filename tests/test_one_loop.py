@@ -1,0 +1,90 @@
+"""One implementation of the control step (issue 11, issue 14): ``Simulation.run`` is
+``Simulation.start`` + ``Run.step`` + ``Run.finish``, and the environments drive that same Run.
+An environment episode therefore writes the log ``tsrsim run`` writes: byte for byte in
+residual mode with a zero action, and message for message (every channel, every time stamp,
+every byte of every message) with a zero agent action against the ``none`` controller, whose
+logs differ only in the controller's name and parameters."""
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("dm_control")
+from mcap.reader import make_reader  # noqa: E402
+
+import tsrsim.envs as envs  # noqa: E402
+from tsrsim.core.loop import Run, Simulation  # noqa: E402
+from tsrsim.scenario import load_scenario  # noqa: E402
+
+
+def _episode(env, action) -> list:
+    """Step a dm_env with a constant action to its end; the states after reset and each step."""
+    ts = env.reset()
+    states = [env.runner.system.state_vector()]
+    while not ts.last():
+        ts = env.step(action)
+        states.append(env.runner.system.state_vector())
+    return states
+
+
+def _messages(path) -> list:
+    with open(path, "rb") as f:
+        return [(ch.topic, msg.log_time, msg.publish_time, msg.data) for _, ch, msg in make_reader(f).iter_messages()]
+
+
+def _metadata(path) -> dict:
+    with open(path, "rb") as f:
+        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+
+
+@pytest.mark.parametrize("name, duration", [("detumble", 0.3), ("vbar_capture", 0.2)])
+def test_zero_residual_episode_log_is_the_bundled_runs_byte_for_byte(tmp_path, name, duration):
+    env = envs.make_dm_env(name, duration=duration, residual=True, log_path=str(tmp_path / "ep{episode}.mcap"))
+    _episode(env, np.zeros(env.runner.n_u))
+    env.close()
+    run = Simulation(load_scenario(name, duration=duration)).run(tmp_path / "run.mcap")
+    assert run.status == "completed"
+    assert (tmp_path / "ep0.mcap").read_bytes() == (tmp_path / "run.mcap").read_bytes()
+
+
+def test_zero_agent_episode_equals_the_none_controller_run_in_states_and_log(tmp_path):
+    name, duration = "detumble", 0.3
+    env = envs.make_dm_env(name, duration=duration, log_path=str(tmp_path / "ep{episode}.mcap"))
+    states = _episode(env, np.zeros(env.runner.n_u))
+    env.close()
+    run = Simulation(load_scenario(name, controller="none", duration=duration)).run(
+        tmp_path / "run.mcap", record_states=True)
+    np.testing.assert_array_equal(np.array(states), run.states)
+    ep, ref = tmp_path / "ep0.mcap", tmp_path / "run.mcap"
+    assert _messages(ep) == _messages(ref) and len(_messages(ref)) > 60
+    meta_ep, meta_ref = _metadata(ep), _metadata(ref)
+    assert (meta_ep["tsrsim"].pop("controller"), meta_ref["tsrsim"].pop("controller")) == ("agent", "none")
+    assert meta_ep == meta_ref
+
+
+def test_run_is_start_steps_finish(tmp_path):
+    """Driving the Run by hand, as an environment does, gives run()'s log and states."""
+    sc = load_scenario("detumble", duration=0.2)
+    ref = Simulation(sc).run(tmp_path / "a.mcap", record_states=True)
+    run = Simulation(sc).start(tmp_path / "b.mcap", record_states=True)
+    assert isinstance(run, Run) and run.status is None and run.n_steps == ref.n_control_steps
+    while run.k < run.n_steps:
+        assert run.step()
+    summary = run.finish()
+    assert run.status == "completed" and summary == ref.summary
+    np.testing.assert_array_equal(np.array(run.states), ref.states)
+    assert (tmp_path / "a.mcap").read_bytes() == (tmp_path / "b.mcap").read_bytes()
+
+
+def test_a_stopped_step_ends_the_run_as_run_does(tmp_path):
+    """A NaN command stops the Run at that step with the loop's error; finish() closes the
+    log with status "diverged", as run() does for a controller's NaN."""
+    sc = load_scenario("detumble", duration=0.2)
+    run = Simulation(sc).start(tmp_path / "b.mcap")
+    assert run.step(np.zeros(7))
+    assert not run.step(np.full(7, np.nan))
+    assert run.k == 1 and run.status == "diverged"
+    assert "command u.base_torque = nan N m is not finite" in str(run.error)
+    run.finish()
+    assert _metadata(tmp_path / "b.mcap")["tsrsim_run_end"] == {"status": "diverged"}
+    assert run.finish() is run.summary  # (once)
