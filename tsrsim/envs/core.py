@@ -38,11 +38,9 @@ from tsrsim.errors import SimulationError
 AGENT = "agent"
 
 
-_OBS_FIELDS: dict[type, tuple[tuple[str, bool], ...]] = {}
-
-
-def _obs_fields(measurement) -> tuple[tuple[str, bool], ...]:
-    """(name, is_scalar) of the numeric fields of a measurement of this type (cached per type)."""
+def observation_fields(measurement) -> tuple[tuple[str, bool], ...]:
+    """(name, is_scalar) of the numeric fields of ``measurement`` (a dataclass,
+    :mod:`controllers.base`): every one but ``t``; names and absent fields (None) left out."""
     fields = []
     for f in dataclasses.fields(measurement):
         v = getattr(measurement, f.name)
@@ -52,15 +50,13 @@ def _obs_fields(measurement) -> tuple[tuple[str, bool], ...]:
     return tuple(fields)
 
 
-def observation_of(measurement) -> dict[str, np.ndarray]:
-    """The measurement (a dataclass, :mod:`controllers.base`) as a named dict of float64 arrays
-    (copies): every numeric field but ``t``, scalars as shape (1,); names and absent fields
-    (None) left out. The fields are those of the first measurement of its type."""
-    fields = _OBS_FIELDS.get(type(measurement))
+def observation_of(measurement, fields=None) -> dict[str, np.ndarray]:
+    """The measurement as a named dict of float64 arrays (copies): the ``fields``
+    (:func:`observation_fields`, by default those of this measurement), scalars as shape (1,)."""
     if fields is None:
-        fields = _OBS_FIELDS[type(measurement)] = _obs_fields(measurement)
-    get = measurement.__dict__
-    return {k: np.array((get[k],) if scalar else get[k], dtype=np.float64) for k, scalar in fields}
+        fields = observation_fields(measurement)
+    get, array, f64 = measurement.__dict__, np.array, np.float64
+    return {k: array((get[k],), f64) if scalar else array(get[k], f64) for k, scalar in fields}
 
 
 class _Agent:
@@ -118,6 +114,7 @@ class Runner:
         self.run: Run | None = None
         sys_.needs_forward(self.controller)  # (what the system measures for this controller, as a run's start)
         self._meas0 = sys_.measure(0.0)  # (the Simulation reset the system: the specs need one)
+        self.obs_fields = observation_fields(self._meas0)  # (one layout for every step's observation)
         self._u0 = np.zeros(self.n_u)
         self.last_log_path: Path | None = None
         self._shape = (self.n_u,)
@@ -245,10 +242,12 @@ class Task(control.Task):
                                   name=",".join(self.runner.system.actuator_names))
 
     def get_observation(self, physics) -> dict[str, np.ndarray]:
-        return observation_of(self.runner.meas)
+        r = self.runner
+        return observation_of(r.meas, r.obs_fields)
 
     def observation_spec(self, physics):
-        return {k: specs.Array(v.shape, v.dtype, name=k) for k, v in observation_of(self.runner.meas).items()}
+        r = self.runner
+        return {k: specs.Array(v.shape, v.dtype, name=k) for k, v in observation_of(r.meas, r.obs_fields).items()}
 
     def get_reward(self, physics) -> float:
         r = self.runner
@@ -321,4 +320,4 @@ def build(scenario, *, residual: bool = False, qvel_noise: float = 0.0, log_path
                   log_path=log_path)
 
 
-__all__ = ["AGENT", "Environment", "Physics", "Runner", "Task", "build", "observation_of", "render"]
+__all__ = ["AGENT", "Environment", "Physics", "Runner", "Task", "build", "observation_fields", "observation_of", "render"]

@@ -36,24 +36,28 @@ class DetumbleTask:
     def __init__(self, weights: Weights):
         self.w = weights
 
-    def _momentum(self, runner) -> tuple[float, float]:
-        s = runner.system
-        m, d = s.model, s.data
+    def _momentum(self) -> tuple[float, float]:
+        m, d, angmom, qpos, adr, theta0 = self._views
         mujoco.mj_kinematics(m, d)
         mujoco.mj_comPos(m, d)
         mujoco.mj_comVel(m, d)
         mujoco.mj_subtreeVel(m, d)
-        return float(d.subtree_angmom[s.base_id, 2]), float(d.qpos[s._theta_adr] - s.theta0)
+        return float(angmom[2]), float(qpos[adr] - theta0)
 
     def reset(self, runner) -> None:
-        self.L, self.e = self._momentum(runner)
+        s = runner.system
+        d = s.data  # (views of its arrays, bound once: MjData's attributes make a new view each time)
+        self._views = (s.model, d, d.subtree_angmom[s.base_id], d.qpos, s._theta_adr, s.theta0)
+        self._c = (runner.period, self.w.c_tau, self.w.c_theta)
+        self.L, self.e = self._momentum()
         self.L0 = max(abs(self.L), 1e-12)
         self.r = 0.0
 
     def after_step(self, runner) -> None:
-        L, e = self._momentum(runner)
+        L, e = self._momentum()
         u = runner.u
-        self.r = (abs(self.L) - abs(L)) / self.L0 - runner.period * (self.w.c_tau * float(u @ u) + self.w.c_theta * e * e)
+        dt, c_tau, c_theta = self._c
+        self.r = (abs(self.L) - abs(L)) / self.L0 - dt * (c_tau * float(u @ u) + c_theta * e * e)
         self.L, self.e = L, e
 
     def reward(self, runner) -> float:
