@@ -88,3 +88,16 @@ def test_a_stopped_step_ends_the_run_as_run_does(tmp_path):
     run.finish()
     assert _metadata(tmp_path / "b.mcap")["tsrsim_run_end"] == {"status": "diverged"}
     assert run.finish() is run.summary  # (once)
+
+
+def test_each_environment_has_its_own_observation_layout():
+    """A residual detumble on TDE-ASMC (exact accelerations) observes qdd; an agent detumble in
+    the same process does not (its measurement has none), whichever was made first."""
+    residual = envs.make_dm_env("detumble", ["controller.params.acceleration=exact"], duration=0.02, residual=True)
+    agent = envs.make_dm_env("detumble", duration=0.02)
+    for env, keys in ((residual, {"q", "qd", "qdd"}), (agent, {"q", "qd"})):
+        ts = env.reset()
+        assert set(ts.observation) == set(env.observation_spec()) == keys
+        ts = env.step(np.zeros(7))
+        assert all(ts.observation[k].shape == (7,) and np.isfinite(ts.observation[k]).all() for k in keys)
+        env.close()
