@@ -558,57 +558,75 @@ class Run:
                                                  dt_ns, stream=stream)
             self.measure, self.apply = measure, apply
             self.meas = measure(0.0)
+            self._bind_step()
         except BaseException as exc:
             from tsrsim.io.log import Terminated
 
             self._close("interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed")
             raise
 
+    def _bind_step(self) -> None:
+        """Make this run's :meth:`step`: a closure over the hot path's names, bound once (a
+        method reading ~25 attributes a step cost ~1 us more, a few % of a control period)."""
+        run, sim, system = self, self.sim, self.system
+        dt_ns, period, substeps, ushape, budget = self.dt_ns, self.period, self.substeps, self.ushape, self.budget
+        before, control, apply, measure, physics = self.before, self.control, self.apply, self.measure, self.physics
+        record_applied, log_step, states, frame_every = self.record_applied, self.log_step, self.states, self.frame_every
+        forward, m, d, warned, residual = self.forward, self.m, self.d, self.warned, self.residual
+        within, ndarray, clock, mj_forward, stop, frames_flag = _within, np.ndarray, time.perf_counter, \
+            mujoco.mj_forward, self._stop, _FLAG_FRAMES
+
+        def step(action: np.ndarray | None = None) -> bool:
+            k = run.k
+            t_ns = k * dt_ns
+            t = t_ns / 1e9
+            before(t)
+            if action is None or residual:
+                w0 = clock()
+                try:
+                    cmd = control(t, run.meas)
+                except Exception as exc:  # (a user's law: reported with its name, the log kept)
+                    return stop(sim._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
+                if clock() - w0 > budget:
+                    return stop(sim._controller_error(
+                        t, f"step took {clock() - w0:.3g} s of wall time (limit {budget:g} s)"))
+                if action is not None:
+                    cmd = cmd + action
+            else:
+                cmd = action
+            if type(cmd) is not ndarray or cmd.shape != ushape or not within(cmd, ABSURD):
+                err = sim._command_error(t, cmd)
+                if err is not None:
+                    return stop(err)
+            run.command = cmd
+            run.u = u = apply(cmd)
+            if record_applied is not None:
+                record_applied(u)
+            if log_step is not None:
+                log_step(t_ns, u, frames_flag if k % frame_every == 0 else 0)
+            if states is not None:
+                states.append(system.state_vector())
+            physics(substeps)
+            if forward:
+                mj_forward(m, d)
+            if warned:  # MuJoCo warned during this step's physics: stops at t (see Simulation._on_warning)
+                err = sim._on_warning(t, period)
+                if err is not None:
+                    return stop(err)
+            run.k = k + 1
+            run.meas = measure((t_ns + dt_ns) / 1e9)
+            return True
+
+        step.__doc__ = Run.step.__doc__
+        self.step = step
+
     def step(self, action: np.ndarray | None = None) -> bool:
         """Control step ``k``: the controller's command (``action``, a float array of the
         actuators' shape: added to it in residual mode, else the command itself), checked,
         through the actuators, logged; the physics; the forward pass; MuJoCo's warnings; the
-        next measurement. False if the run stopped at this step (``error``, ``status``)."""
-        k = self.k
-        t_ns = k * self.dt_ns
-        t = t_ns / 1e9
-        self.before(t)
-        if action is None or self.residual:
-            clock = time.perf_counter
-            w0 = clock()
-            try:
-                cmd = self.control(t, self.meas)
-            except Exception as exc:  # (a user's law: reported with its name, the log kept)
-                return self._stop(self.sim._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
-            if clock() - w0 > self.budget:
-                return self._stop(self.sim._controller_error(
-                    t, f"step took {clock() - w0:.3g} s of wall time (limit {self.budget:g} s)"))
-            if action is not None:
-                cmd = cmd + action
-        else:
-            cmd = action
-        if type(cmd) is not np.ndarray or cmd.shape != self.ushape or not _within(cmd, ABSURD):
-            err = self.sim._command_error(t, cmd)
-            if err is not None:
-                return self._stop(err)
-        self.command = cmd
-        self.u = u = self.apply(cmd)
-        if self.record_applied is not None:
-            self.record_applied(u)
-        if self.log_step is not None:
-            self.log_step(t_ns, u, _FLAG_FRAMES if k % self.frame_every == 0 else 0)
-        if self.states is not None:
-            self.states.append(self.system.state_vector())
-        self.physics(self.substeps)
-        if self.forward:
-            mujoco.mj_forward(self.m, self.d)
-        if self.warned:  # MuJoCo warned during this step's physics: stops at t (see Simulation._on_warning)
-            err = self.sim._on_warning(t, self.period)
-            if err is not None:
-                return self._stop(err)
-        self.k = k + 1
-        self.meas = self.measure((t_ns + self.dt_ns) / 1e9)
-        return True
+        next measurement. False if the run stopped at this step (``error``, ``status``).
+        (Each run's own, made by ``_bind_step`` at its start; this stands for it.)"""
+        raise RuntimeError("Run.step before the run started")
 
     def _stop(self, err: SimulationError) -> bool:
         """End the log with the state at step ``k`` (where ``err`` arose, the controller's
