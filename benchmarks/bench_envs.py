@@ -7,7 +7,8 @@ process (other load on the machine does not count; run it on one core): ``Simula
 with the ``none`` controller and no log (the loop), the dm_env ``env.step(zeros)``, the
 Gymnasium environment's ``env.step(zeros)`` (``TsrsimEnv``) and the same through
 ``gymnasium.make`` (with Gymnasium's wrappers: the passive checker, order enforcing) over the
-same number of control periods. The ratio env/loop is printed against issue 14's target
+same number of control periods, all of the same scenario (``gymnasium.make`` without the id's
+default overrides). The ratio env/loop is printed against issue 14's target
 (<= 2 for the detumble), "met" or "NOT met" (on the best times).
 """
 from __future__ import annotations
@@ -47,7 +48,8 @@ def main(argv=None) -> int:
 
     gym = TsrsimEnv(args.scenario, duration=duration)
     env_id = next((i for i, (name, _) in envs.GYM_IDS.items() if name == args.scenario), None)
-    made = gymnasium.make(env_id, duration=duration) if env_id is not None else None
+    # (the scenario itself: not the id's default overrides, so that the three run the same scenario)
+    made = gymnasium.make(env_id, overrides=None, duration=duration) if env_id is not None else None
     zero = np.zeros(len(sim.system.actuator_names))
     clock = time.process_time
 
