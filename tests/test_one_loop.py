@@ -101,3 +101,13 @@ def test_each_environment_has_its_own_observation_layout():
         ts = env.step(np.zeros(7))
         assert all(ts.observation[k].shape == (7,) and np.isfinite(ts.observation[k]).all() for k in keys)
         env.close()
+
+
+def test_a_stopped_run_steps_no_more(tmp_path):
+    run = Simulation(load_scenario("detumble", duration=0.2)).start(None)
+    assert not run.step(np.full(7, np.inf))
+    state = run.system.state_vector().copy()
+    assert not run.step(np.zeros(7)) and run.k == 0
+    np.testing.assert_array_equal(run.system.state_vector(), state)
+    run.finish()
+    assert run.status == "diverged"

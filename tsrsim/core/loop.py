@@ -483,6 +483,11 @@ class Simulation:
         )
 
 
+def _stopped(action=None) -> bool:
+    """The step of a run that has stopped: nothing more happens."""
+    return False
+
+
 class Run:
     """One run under way (:meth:`Simulation.start`): the one implementation of the control step.
 
@@ -626,7 +631,7 @@ class Run:
         through the actuators, logged; the physics; the forward pass; MuJoCo's warnings; the
         next measurement. False if the run stopped at this step (``error``, ``status``).
         (Each run's own, made by ``_bind_step`` at its start; this stands for it.)"""
-        raise RuntimeError("Run.step before the run started")
+        return False  # (replaced at the run's start; a run stopped at its start steps no more)
 
     def _stop(self, err: SimulationError) -> bool:
         """End the log with the state at step ``k`` (where ``err`` arose, the controller's
@@ -636,6 +641,7 @@ class Run:
         if self.states is not None:
             self.states.append(self.system.state_vector())
         self.error, self.status = err, ("failed" if isinstance(err, ControllerError) else "diverged")
+        self.step = _stopped  # (nothing after a stop)
         return False
 
     def end(self) -> None:
