@@ -8,6 +8,15 @@ A replay checks two things (docs/decisions/0103-replay-verify.md):
 * the re-simulated states (every q and qd of every logged step) equal the logged ones within
   a tolerance, by default :data:`DEFAULT_TOLERANCE` = 0: on the same build a run is
   deterministic and its log holds the states exactly (JSON doubles round-trip).
+
+An environment's episode (:mod:`tsrsim.envs`) has no law to recompute its commands when the
+agent chose them (controller ``agent``), and a residual episode's command is the law's plus the
+agent's. Its log carries the :data:`EPISODE_METADATA` record and, on :data:`COMMAND_TOPIC`, the
+command of every control step as it entered the actuators (the action, plus the law's in
+residual mode; before the scenario's actuator models and the system's limits): the replay feeds
+those commands back, through the same actuator models (the episode's generator stream, its
+number) and the system's ``apply``, so the states are verified bit-exactly as for a run
+(docs/decisions/0415-agent-episode-replay.md).
 """
 from __future__ import annotations
 
@@ -28,6 +37,113 @@ from tsrsim.scenario import DuplicateKeyError, Scenario, load_yaml, scenario_fro
 #: state's units (rad, rad/s, m, m/s). Bit-exact on the same build; give a tolerance to compare
 #: across machines or MuJoCo versions.
 DEFAULT_TOLERANCE = 0.0
+
+#: an environment episode's log: the channel of the commands it fed to the actuators, and
+#: its metadata record (``mode`` agent | residual, ``episode`` number, ``actuators``)
+COMMAND_TOPIC = "/episode/command"
+EPISODE_METADATA = "episode"
+
+_COMMAND_SCHEMA = {
+    "type": "object",
+    "title": "the command of an environment's control step as it entered the actuators (the agent's action, "
+             "plus the bundled law's in residual mode), before the actuator models and limits; the "
+             "system's actuator order (metadata 'episode'.actuators), N, N m",
+    "properties": {"t": {"type": "number"}, "u": {"type": "array", "items": {"type": "number"}}},
+}
+
+
+class CommandLog:
+    """Writes an environment episode's commands to its log (``log``: the episode's LogWriter)
+    for :func:`replay`: the :data:`EPISODE_METADATA` record at once, then ``write(t_ns, command)``
+    at each control step (one fixed-layout row of exact doubles)."""
+
+    def __init__(self, log, actuator_names, *, mode: str, episode: int):
+        names = list(actuator_names)
+        log.add_metadata(EPISODE_METADATA, {"mode": mode, "episode": str(int(episode)),
+                                            "actuators": ",".join(names), "command_topic": COMMAND_TOPIC})
+        self._log = log
+        self._ch = log.channel(COMMAND_TOPIC, "tsrsim.EpisodeCommand", _COMMAND_SCHEMA,
+                               fields={"t": 0.0, "u": [0.0] * len(names)})
+        self._row = np.zeros(1 + len(names))
+
+    def write(self, t_ns: int, command) -> None:
+        row = self._row
+        row[0] = t_ns / 1e9
+        row[1:] = command
+        self._log.write_row(self._ch, t_ns, row)
+
+
+class _LoggedCommands:
+    """The replay's 'controller' of an episode: the logged command of each control step, through
+    the scenario's actuator models started as the episode started them (``actuators``: the
+    models, or None). ``gains``: the bundled law's (the system's forward-pass choice follows it)."""
+
+    name = "logged commands"
+
+    def __init__(self, t_s, commands, actuators, seed: int, stream: int, gains=None):
+        self.t_s, self.commands = t_s, commands
+        self.actuators, self.seed, self.stream = actuators, seed, stream
+        self.gains = gains
+        self.k = 0
+
+    def reset(self):
+        self.k = 0
+        if self.actuators is not None:
+            self.actuators.start(self.seed, self.stream)
+
+    def step(self, t, m):
+        k = self.k
+        if k >= len(self.commands):
+            raise LookupError(f"the log has commands up to t = {self.t_s[-1] if len(self.t_s) else 0:.9g} s only")
+        if abs(self.t_s[k] - t) > 1e-9:
+            raise LookupError(f"the log's command {k} is at t = {self.t_s[k]:.9g} s, not {t:.9g} s")
+        self.k = k + 1
+        u = self.commands[k]
+        return self.actuators(u) if self.actuators is not None else u.copy()
+
+    def state(self):
+        return {}
+
+
+def _episode_simulation(path, scenario, model, xml, log):
+    """The Simulation of an environment's episode with its logged commands as the controller,
+    or None for a run's log. The scenario's sensor and actuator models are left out of the
+    Simulation (the sensors do not change a logged command; the actuator models act in the
+    feeder, on the episode's stream)."""
+    import dataclasses
+
+    from tsrsim.core.loop import Simulation
+    from tsrsim.core.sensors import ErrorModels
+
+    meta = log.metadata.get(EPISODE_METADATA)
+    if meta is None:
+        return None
+    if COMMAND_TOPIC not in log.topics:
+        raise LogError(f"{path}: an environment episode ({EPISODE_METADATA!r} metadata) without its "
+                       f"'{COMMAND_TOPIC}' commands")
+    try:
+        episode = int(meta.get("episode", "0"))
+        t_cmd, (cmd,) = log.columns(COMMAND_TOPIC, ["u"])
+        cmd = np.asarray(cmd, dtype=float)
+        t_cmd = np.asarray(t_cmd, dtype=float)
+    except (KeyError, TypeError, ValueError) as exc:
+        raise LogError(f"{path}: '{COMMAND_TOPIC}' messages without numeric u ({exc})") from None
+    if cmd.ndim != 2:
+        cmd = cmd.reshape(len(t_cmd), -1)
+    law = scenario.controller
+    plain = dataclasses.replace(
+        scenario, sensors={}, actuators=type(scenario.actuators)(),
+        controller=law if law.name != "agent" else dataclasses.replace(law, name="none", params={}))
+    sim = Simulation(plain, model=model, model_xml=xml)
+    n = len(sim.system.actuator_names)
+    if cmd.shape[1:] != (n,):
+        raise LogError(f"{path}: '{COMMAND_TOPIC}' commands of {cmd.shape[1:]} values; the system has {n} actuators")
+    acts = None
+    if scenario.actuators != type(scenario.actuators)():
+        acts = ErrorModels(scenario, sim.system.measure(0.0), n).actuators
+    sim.controller = _LoggedCommands(t_cmd, cmd, acts, scenario.seed, episode,
+                                     getattr(sim.controller, "gains", None))
+    return sim
 
 # Array-name prefix of an MjModel field -> the object type its rows belong to.
 _ROW_OBJECTS = {
@@ -200,7 +316,7 @@ def replay(path, tolerance: float | None = None) -> dict:
         raise ScenarioError("--tolerance", "", f"expected a number >= 0, got {tolerance!r}")
     scenario, model, xml, log, source = load_embedded(path)
     model_diff = check_model(scenario, model, source)
-    sim = Simulation(scenario, model=model, model_xml=xml)
+    sim = _episode_simulation(path, scenario, model, xml, log) or Simulation(scenario, model=model, model_xml=xml)
     topic = sim.system.state_topic
     first = log.first(topic) if topic in log.topics else None
     if first is None:

@@ -144,6 +144,10 @@ class Runner:
             path.parent.mkdir(parents=True, exist_ok=True)
             self._log = _StepLog(sim, sim._open_log(path))
             self.last_log_path = path
+            # (package "agent": the command of every step for `tsrsim replay`; tsrsim.analysis.replay)
+            from tsrsim.analysis.replay import CommandLog
+            self._commands = CommandLog(self._log.log, self.system.actuator_names,
+                                        mode="residual" if self.residual else AGENT, episode=self.episode)
         self.error = sim._warning_error(0.0, "before the first step") or sim._bad_state(0.0)
         self._measure, self._apply = system.measure, system.apply
         if sim.errors is not None:  # the scenario's sensor and actuator models (tsrsim.core.sensors)
@@ -176,6 +180,8 @@ class Runner:
                 self._stop()
                 return
         self.command = cmd
+        if self._log is not None:  # (package "agent": the command as it enters the actuators, for replay)
+            self._commands.write(t_ns, cmd)
         self.u = self._apply(cmd)
         rec = getattr(self.controller, "record_applied", None)
         if rec is not None:
