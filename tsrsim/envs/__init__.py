@@ -25,7 +25,12 @@ Options of :func:`make_dm_env` and of the Gymnasium environments (``gymnasium.ma
 ``overrides`` (a dict or ``KEY=VALUE`` list, as ``--set``), ``controller`` (the bundled law of
 residual mode), ``duration`` (s: the time limit), ``residual``, ``qvel_noise`` (std of a Gaussian
 added to every initial velocity at reset, rad/s or m/s; 0: the scenario's state), ``log_path``,
-``reward`` (the task's weights), ``seed`` (dm_env: the generator of the randomisation).
+``reward`` (the task's weights), ``seed`` (dm_env: the generator of the randomisation),
+``dispersions`` (initial-state and model randomisation: scenario keys to distributions in the
+campaign files' syntax, ``{"dual_arm.initial.base_rate_rad_s": {"dist": "uniform", "low": 0.0,
+"high": 0.01}}``, drawn at every reset from the episode's generator and applied as overrides:
+:mod:`tsrsim.envs.dispersions`; the values drawn: ``env.sampled``, Gymnasium's
+``info["dispersions"]``).
 """
 from __future__ import annotations
 
@@ -53,15 +58,24 @@ def load(scenario, overrides=None, *, controller: str | None = None, duration: f
 
 
 def make_dm_env(scenario, overrides=None, *, controller: str | None = None, duration: float | None = None,
-                residual: bool = False, qvel_noise: float = 0.0, log_path=None,
-                reward: dict[str, Any] | None = None, seed=None):
+                residual: bool = False, qvel_noise: float = 0.0, dispersions: dict[str, Any] | None = None,
+                log_path=None, reward: dict[str, Any] | None = None, seed=None):
     """A ``dm_env.Environment`` (dm_control's ``control.Environment``) of ``scenario``; see the
     module docstring for the options. One step is one control period."""
     from tsrsim.envs.core import Environment, build
 
     sc = load(scenario, overrides, controller=controller, duration=duration)
+    disp = None
+    if dispersions is not None and dispersions != {}:  # (checked first: ScenarioError names the key)
+        from tsrsim.envs.dispersions import Dispersions
+
+        disp = Dispersions(sc, dispersions)
     runner = build(sc, residual=residual, qvel_noise=qvel_noise, log_path=log_path, reward=reward)
-    return Environment(runner, seed)
+    if disp is None:
+        return Environment(runner, seed)
+    from tsrsim.envs.dispersions import dispersed_environment
+
+    return dispersed_environment(runner, seed, disp, residual=residual, qvel_noise=qvel_noise, log_path=log_path)
 
 
 def register_gym() -> dict[str, tuple[str, dict[str, Any]]]:

@@ -24,11 +24,10 @@ class TsrsimEnv(gymnasium.Env):
     def __init__(self, scenario, overrides=None, *, flatten: bool = False, render_mode=None,
                  width: int = 320, height: int = 240, **options):
         self._env = make_dm_env(scenario, overrides, **options)
-        self.runner = self._env.runner
         self.flatten = flatten
         self.render_mode = render_mode
         self._size = (height, width)
-        self._renderer = None
+        self._renderer = self._renderer_model = None
         lo, hi = self.runner.task.action_bounds(self.runner)
         self.action_space = spaces.Box(np.asarray(lo, np.float64), np.asarray(hi, np.float64), dtype=np.float64)
         obs = self._env.observation_spec()
@@ -41,6 +40,11 @@ class TsrsimEnv(gymnasium.Env):
                 {k: spaces.Box(-np.inf, np.inf, s.shape, np.float64) for k, s in obs.items()})
         self.metadata = {**self.metadata, "render_fps": self.runner.sim.scenario.log.frame_rate_hz}
 
+    @property
+    def runner(self):
+        """The simulation of the current episode (with dispersions, one per drawn scenario)."""
+        return self._env.runner
+
     def _obs(self, ts):
         o = ts.observation
         if self.flatten:
@@ -49,8 +53,12 @@ class TsrsimEnv(gymnasium.Env):
 
     def _info(self):
         r = self.runner
-        return {"t": r.t, "error": None if r.error is None else str(r.error),
+        info = {"t": r.t, "error": None if r.error is None else str(r.error),
                 "log_path": None if r.last_log_path is None else str(r.last_log_path)}
+        sampled = getattr(self._env, "sampled", None)
+        if sampled is not None:  # (with dispersions: this episode's drawn values)
+            info["dispersions"] = dict(sampled)
+        return info
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
@@ -73,9 +81,14 @@ class TsrsimEnv(gymnasium.Env):
 
         from tsrsim.envs.core import render
 
+        model = self.runner.system.model
+        if self._renderer is not None and self._renderer_model is not model:  # (a dispersed model)
+            self._renderer.close()
+            self._renderer = None
         if self._renderer is None:
             h, w = self._size
-            self._renderer = mujoco.Renderer(self.runner.system.model, height=h, width=w)
+            self._renderer = mujoco.Renderer(model, height=h, width=w)
+            self._renderer_model = model
         return render(self.runner, self._renderer)
 
     def close(self):
