@@ -212,3 +212,23 @@ def test_vector_envs_with_dispersions_equal_single_envs(vector):
         single.close()
         assert info["dispersions"][MASS][i] == inf["dispersions"][MASS]
         np.testing.assert_array_equal(obs2["qd"][i], o2["qd"])
+
+
+def test_an_initial_state_dispersed_episode_replays_on_the_kept_model(tmp_path):
+    """The compiled model kept (an initial-state key): the drawn scenario still gives it, and
+    the episode re-simulates bit-exactly."""
+    from tsrsim.analysis.replay import replay
+
+    env = gymnasium.make("tsrsim/Capture-v0", duration=0.05, log_path=str(tmp_path / "ep{episode}.mcap"),
+                         dispersions={SPIN: {"dist": "uniform", "low": 0.5, "high": 2.0},
+                                      "tsr.initial.psi_dot_deg_s": {"dist": "normal", "mean": 5.0, "std": 1.0}}).unwrapped
+    assert env._env.dispersions.model_keys == ()
+    env.action_space.seed(0)
+    for seed in (0, 1):
+        env.reset(seed=seed)
+        while not env.step(env.action_space.sample())[3]:
+            pass
+    env.close()
+    for ep in (0, 1):
+        rep = replay(tmp_path / f"ep{ep}.mcap", tolerance=0.0)
+        assert rep["verified"] and not rep["model_differences"], rep["problems"]
