@@ -25,7 +25,7 @@ from tsrsim.io.log import read_log  # noqa: E402
 
 ROOT = Path(__file__).resolve().parent.parent
 
-# id -> (duration s, the id's own limits kept, a state topic)
+# id -> (episode duration s, its state topic)
 CASES = {"tsrsim/Detumble-v0": (0.3, "/dual_arm/state"), "tsrsim/Capture-v0": (0.3, "/tsr/state")}
 # actuator models on: a dead zone, a lag and noise (a stream per episode)
 ACTUATOR_MODELS = ["actuators.noise_std=0.05", "actuators.lag_s=0.02", "actuators.dead_zone=0.01"]

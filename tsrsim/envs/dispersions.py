@@ -37,7 +37,7 @@ class Dispersions:
     action bounds (the environment's action space is fixed)."""
 
     def __init__(self, base, spec: dict[str, Any]):
-        from tsrsim.campaign.spec import Choice, Grid, _dispersion, _get
+        from tsrsim.campaign.spec import Grid, _dispersion, _get
 
         if not isinstance(spec, dict):
             raise ScenarioError(SOURCE, "dispersions", f"expected a mapping of scenario keys to distributions, "
@@ -62,7 +62,6 @@ class Dispersions:
                                                                       f"scenario {base.name}, got {b!r}")
                 self.base_values[key] = float(b)
             self.dists[key] = dist
-        self._choice = Choice
         self.model_keys = self._probe()
 
     # ------------------------------------------------------------------ draws
@@ -96,8 +95,10 @@ class Dispersions:
 
     # ------------------------------------------------------------------ probe
     def _trials(self, key: str) -> list:
+        from tsrsim.campaign.spec import Choice
+
         d = self.dists[key]
-        if isinstance(d, self._choice):
+        if isinstance(d, Choice):
             return list(d.values)
         return [self._value(key, u) for u in _PROBE_U]
 
