@@ -1,9 +1,11 @@
 """One implementation of the control step (issue 11, issue 14): ``Simulation.run`` is
 ``Simulation.start`` + ``Run.step`` + ``Run.finish``, and the environments drive that same Run.
-An environment episode therefore writes the log ``tsrsim run`` writes: byte for byte in
-residual mode with a zero action, and message for message (every channel, every time stamp,
-every byte of every message) with a zero agent action against the ``none`` controller, whose
-logs differ only in the controller's name and parameters."""
+An environment episode therefore writes the log ``tsrsim run`` writes, message for message
+(every channel, every time stamp, every byte of every message) and metadata for metadata, in
+residual mode with a zero action against the bundled law's run and with a zero agent action
+against the ``none`` controller (whose logs differ only in the controller's name); beside them an
+episode's log has only its commands for replay (the ``episode`` metadata and ``/episode/command``,
+record 0415)."""
 from __future__ import annotations
 
 import numpy as np
@@ -13,6 +15,7 @@ pytest.importorskip("dm_control")
 from mcap.reader import make_reader  # noqa: E402
 
 import tsrsim.envs as envs  # noqa: E402
+from tsrsim.analysis.replay import COMMAND_TOPIC, EPISODE_METADATA  # noqa: E402
 from tsrsim.core.loop import Run, Simulation  # noqa: E402
 from tsrsim.scenario import load_scenario  # noqa: E402
 
@@ -28,23 +31,34 @@ def _episode(env, action) -> list:
 
 
 def _messages(path) -> list:
+    """Every message but an episode's commands (which a run does not have)."""
     with open(path, "rb") as f:
-        return [(ch.topic, msg.log_time, msg.publish_time, msg.data) for _, ch, msg in make_reader(f).iter_messages()]
+        return [(ch.topic, msg.log_time, msg.publish_time, msg.data) for _, ch, msg in make_reader(f).iter_messages()
+                if ch.topic != COMMAND_TOPIC]
 
 
 def _metadata(path) -> dict:
     with open(path, "rb") as f:
-        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata()}
+        return {m.name: dict(m.metadata) for m in make_reader(f).iter_metadata() if m.name != EPISODE_METADATA}
+
+
+def _attachments(path) -> list:
+    with open(path, "rb") as f:
+        return [(a.name, a.media_type, a.data) for a in make_reader(f).iter_attachments()]
 
 
 @pytest.mark.parametrize("name, duration", [("detumble", 0.3), ("vbar_capture", 0.2)])
-def test_zero_residual_episode_log_is_the_bundled_runs_byte_for_byte(tmp_path, name, duration):
+def test_zero_residual_episode_log_is_the_bundled_runs(tmp_path, name, duration):
     env = envs.make_dm_env(name, duration=duration, residual=True, log_path=str(tmp_path / "ep{episode}.mcap"))
     _episode(env, np.zeros(env.runner.n_u))
     env.close()
     run = Simulation(load_scenario(name, duration=duration)).run(tmp_path / "run.mcap")
     assert run.status == "completed"
-    assert (tmp_path / "ep0.mcap").read_bytes() == (tmp_path / "run.mcap").read_bytes()
+    ep, ref = tmp_path / "ep0.mcap", tmp_path / "run.mcap"
+    assert _messages(ep) == _messages(ref) and len(_messages(ref)) > 40
+    assert _metadata(ep) == _metadata(ref) and _attachments(ep) == _attachments(ref)
+    with open(ep, "rb") as f:  # (and its commands: the bundled law's, with a zero action added)
+        assert sum(ch.topic == COMMAND_TOPIC for _, ch, _ in make_reader(f).iter_messages()) == run.n_control_steps
 
 
 def test_zero_agent_episode_equals_the_none_controller_run_in_states_and_log(tmp_path):

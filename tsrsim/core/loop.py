@@ -408,7 +408,7 @@ class Simulation:
 
     def start(self, log_path: str | Path | None = None, duration: float | None = None, *,
               record_states: bool = False, controller_timeout_s: float | None = CONTROLLER_TIMEOUT_S,
-              residual: bool = False, initialize=None, stream: int = 0) -> "Run":
+              residual: bool = False, initialize=None, stream: int = 0, commands=None) -> "Run":
         """Begin a run from the initial state: the :class:`Run`, to be stepped one control
         period at a time and finished (:meth:`run` is this, a loop over its steps and its end).
 
@@ -418,9 +418,12 @@ class Simulation:
           initialize: ``initialize(system)`` called after the system's reset, before the
             controller's (a perturbed initial state), or None.
           stream: the sensor and actuator models' random stream (tsrsim.core.sensors).
+          commands: with a log, ``commands(log_writer)`` called once the log is open, returning
+            ``write(t_ns, command)``, called at every step with the command as it enters the
+            actuators (an environment episode's commands, for replay), or None.
         """
         return Run(self, log_path, duration, record_states=record_states, controller_timeout_s=controller_timeout_s,
-                   residual=residual, initialize=initialize, stream=stream)
+                   residual=residual, initialize=initialize, stream=stream, commands=commands)
 
     def run(self, log_path: str | Path | None = None, duration: float | None = None, *,
             progress=None, record_states: bool = False,
@@ -502,7 +505,7 @@ class Run:
     """
 
     def __init__(self, sim: Simulation, log_path, duration, *, record_states, controller_timeout_s,
-                 residual, initialize, stream):
+                 residual, initialize, stream, commands=None):
         sc = self.scenario = sim.scenario
         self.sim = sim
         self.duration = sc.duration_s if duration is None else float(duration)
@@ -541,6 +544,7 @@ class Run:
                 log_path = Path(log_path)
                 log_path.parent.mkdir(parents=True, exist_ok=True)
                 self.log = _StepLog(sim, sim._open_log(log_path))
+            self.write_command = commands(self.log.log) if commands is not None and self.log is not None else None
             self.log_path = log_path
             # The forward pass after the physics steps serves the measurement (if the
             # system needs it) and the log (if the system's log reads forward quantities).
@@ -578,6 +582,7 @@ class Run:
         before, control, apply, measure, physics = self.before, self.control, self.apply, self.measure, self.physics
         record_applied, log_step, states, frame_every = self.record_applied, self.log_step, self.states, self.frame_every
         forward, m, d, warned, residual = self.forward, self.m, self.d, self.warned, self.residual
+        write_command = self.write_command
         within, ndarray, clock, mj_forward, stop, frames_flag = _within, np.ndarray, time.perf_counter, \
             mujoco.mj_forward, self._stop, _FLAG_FRAMES
 
@@ -604,6 +609,8 @@ class Run:
                 if err is not None:
                     return stop(err)
             run.command = cmd
+            if write_command is not None:
+                write_command(t_ns, cmd)
             run.u = u = apply(cmd)
             if record_applied is not None:
                 record_applied(u)

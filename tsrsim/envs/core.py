@@ -150,6 +150,13 @@ class Runner:
             d = system.data
             d.qvel[:] += self.rng.normal(0.0, self.qvel_noise, size=d.qvel.shape)
 
+    def _command_log(self, log):
+        """The episode's commands in its log, for ``tsrsim replay`` (tsrsim.analysis.replay)."""
+        from tsrsim.analysis.replay import CommandLog
+
+        return CommandLog(log, self.system.actuator_names, mode="residual" if self.residual else AGENT,
+                          episode=self.episode).write
+
     def reset(self) -> None:
         if self.run is not None:
             self.run.finish("interrupted")  # (an episode left before its end; nothing if it ended)
@@ -158,7 +165,8 @@ class Runner:
         if self.log_path is not None:
             path = Path(str(self.log_path).format(episode=self.episode))
             self.last_log_path = path
-        self.run = self.sim.start(path, None, residual=self.residual, initialize=self._perturb, stream=self.episode)
+        self.run = self.sim.start(path, None, residual=self.residual, initialize=self._perturb, stream=self.episode,
+                                  commands=self._command_log)
         if self.run.error is not None:  # a bad initial state: the episode is over
             self.run.finish()
         self.task.reset(self)
