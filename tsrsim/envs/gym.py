@@ -6,11 +6,14 @@ steps. ``terminated``: divergence or the task's end (its ``terminal``); ``trunca
 """
 from __future__ import annotations
 
+import dm_env
 import gymnasium
 import numpy as np
 from gymnasium import spaces
 
 from tsrsim.envs import make_dm_env
+
+_FIRST, _LAST = dm_env.StepType.FIRST, dm_env.StepType.LAST
 
 
 class TsrsimEnv(gymnasium.Env):
@@ -28,6 +31,7 @@ class TsrsimEnv(gymnasium.Env):
         self.render_mode = render_mode
         self._size = (height, width)
         self._renderer = self._renderer_model = None
+        self._log_path = self._sampled = None
         lo, hi = self.runner.task.action_bounds(self.runner)
         self.action_space = spaces.Box(np.asarray(lo, np.float64), np.asarray(hi, np.float64), dtype=np.float64)
         obs = self._env.observation_spec()
@@ -53,26 +57,33 @@ class TsrsimEnv(gymnasium.Env):
 
     def _info(self):
         r = self.runner
-        info = {"t": r.t, "error": None if r.error is None else str(r.error),
-                "log_path": None if r.last_log_path is None else str(r.last_log_path)}
-        sampled = getattr(self._env, "sampled", None)
-        if sampled is not None:  # (with dispersions: this episode's drawn values)
-            info["dispersions"] = dict(sampled)
+        info = {"t": r.t, "error": None if r.error is None else str(r.error), "log_path": self._log_path}
+        if self._sampled is not None:  # (with dispersions: this episode's drawn values)
+            info["dispersions"] = dict(self._sampled)
         return info
 
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self._env.task.random = self.np_random
-        return self._obs(self._env.reset()), self._info()
+        obs = self._obs(self._env.reset())
+        self._episode_info()
+        return obs, self._info()
+
+    def _episode_info(self) -> None:
+        """What ``info`` says of the episode, once per episode (not per step): its log, its draws."""
+        path = self.runner.last_log_path
+        self._log_path = None if path is None else str(path)
+        self._sampled = getattr(self._env, "sampled", None)
 
     def step(self, action):
         ts = self._env.step(np.asarray(action, dtype=np.float64))
-        if ts.first():  # stepped past the end: dm_control started a new episode
+        if ts.step_type == _FIRST:  # stepped past the end: dm_control started a new episode
+            self._episode_info()
             return self._obs(ts), 0.0, False, False, self._info()
-        last = ts.last()
-        terminated = bool(last and ts.discount == 0.0)
-        truncated = bool(last and not terminated)
-        return self._obs(ts), float(ts.reward), terminated, truncated, self._info()
+        if ts.step_type != _LAST:
+            return self._obs(ts), float(ts.reward), False, False, self._info()
+        terminated = ts.discount == 0.0
+        return self._obs(ts), float(ts.reward), terminated, not terminated, self._info()
 
     def render(self):
         if self.render_mode != "rgb_array":
