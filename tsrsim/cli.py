@@ -84,6 +84,17 @@ def _progress_bar(duration):
     return update, bar.close
 
 
+def _controller_timeout() -> float | None:
+    """A controller step's wall-time limit: TSRSIM_CONTROLLER_TIMEOUT_S, else the loop's."""
+    from tsrsim.core import loop
+    from tsrsim.core.watchdog import limit_from_env
+
+    try:
+        return limit_from_env(loop.Simulation.run.__kwdefaults__["controller_timeout_s"])
+    except ValueError as exc:
+        raise TsrsimError(str(exc)) from None
+
+
 def cmd_run(args) -> int:
     from tsrsim.analysis.summary import format_table
 
@@ -99,7 +110,7 @@ def cmd_run(args) -> int:
         video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
     progress, close = _progress_bar(sc.duration_s)
     try:
-        result = sim.run(out, progress=progress)
+        result = sim.run(out, progress=progress, controller_timeout_s=_controller_timeout())
     finally:
         close()
         if video is not None:

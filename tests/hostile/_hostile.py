@@ -18,6 +18,6 @@ def assert_one_line(err: str) -> None:
     assert len(lines) == 1 and lines[0].startswith("tsrsim: "), err
 
 
-def tsrsim_process(*argv, cwd=None, **popen) -> subprocess.Popen:
+def tsrsim_process(*argv, cwd=None, env=None, **popen) -> subprocess.Popen:
     return subprocess.Popen([sys.executable, "-m", "tsrsim", *map(str, argv)], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True, env=ENV, cwd=cwd, **popen)
+                            stderr=subprocess.PIPE, text=True, env=ENV if env is None else env, cwd=cwd, **popen)

@@ -41,6 +41,7 @@ import numba
 import controllers
 from tsrsim import __version__
 from tsrsim.errors import ControllerError, LogError, ScenarioError, SimulationError
+from tsrsim.core.watchdog import StepTimeout, Watchdog
 from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
 from tsrsim.io.schemas import CONTROLLER_STATE_SCHEMA
@@ -55,8 +56,10 @@ _WARNING_NAMES = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if
 ABSURD = float(mujoco.mjMAXVAL)
 
 #: Wall time (s) one ``controller.step`` may take before the run stops with a ControllerError
-#: (checked when it returns; generous: a compiled law's first call compiles it).
+#: (generous: a compiled law's first call compiles it). A step that does not return is
+#: interrupted by tsrsim.core.watchdog (``tsrsim run``: TSRSIM_CONTROLLER_TIMEOUT_S).
 CONTROLLER_TIMEOUT_S = 60.0
+_TIMED_OUT = "step took longer than its limit: did not return within {:g} s (interrupted)"
 
 
 @numba.njit(cache=True)
@@ -448,8 +451,9 @@ class Simulation:
             # Signal handlers can only be set from the main thread: a run in another thread
             # leaves SIGTERM to the main thread's handler.
             main = threading.current_thread() is threading.main_thread()
+            budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
             with mcaplog.install_sigterm_handler() if main else contextlib.nullcontext(), \
-                    system.external_context(self.external):
+                    system.external_context(self.external), Watchdog(budget) as watch:
                 mujoco.mj_forward(m, d)
                 if log_path is not None:
                     log_path = Path(log_path)
@@ -482,14 +486,17 @@ class Simulation:
                 log_step = log.step if log is not None else None
                 frames_flag = _FLAG_FRAMES
                 ushape, clock = u.shape, time.perf_counter
-                budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
+                slot = watch.slot
                 for k in range(n_steps):
                     t_ns = k * dt_ns
                     t = t_ns / 1e9
                     before(t)
-                    w0 = clock()
+                    w0 = slot[0] = clock()
                     try:
                         cmd = control(t, meas)
+                        slot[0] = 0.0
+                    except StepTimeout:
+                        stop(k, u, self._controller_error(t, _TIMED_OUT.format(budget)))
                     except Exception as exc:  # (a user's law: reported with its name, the log kept)
                         stop(k, u, self._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
                     if clock() - w0 > budget:
@@ -529,6 +536,8 @@ class Simulation:
             status, error = ("failed" if isinstance(exc, ControllerError) else "diverged"), exc
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
+        except StepTimeout:  # (another thread's step interrupted just after it returned)
+            status, error = "failed", self._controller_error(k * dt_ns / 1e9, _TIMED_OUT.format(budget))
         except BaseException:
             status = "failed"  # (in the log's end record; the exception goes on)
             raise
