@@ -107,7 +107,14 @@ def cmd_run(args) -> int:
     if getattr(args, "video", None):
         from tsrsim.render import LiveVideo
 
-        video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
+        from tsrsim.scenario.loader import scenario_files
+
+        inputs = (*scenario_files(args.scenario), *((out,) if out is not None else ()))
+        if out is not None and os.path.abspath(args.video) == os.path.abspath(out):
+            from tsrsim.errors import OutputError
+
+            raise OutputError(f"--video {args.video}: is the run's log (--out); give another name")
+        video = LiveVideo(sim, args.video, fps=args.fps, size=args.size, inputs=inputs)
     progress, close = _progress_bar(sc.duration_s)
     try:
         result = sim.run(out, progress=progress, controller_timeout_s=_controller_timeout())

@@ -477,11 +477,21 @@ def _check_writable(out: Path) -> None:
         raise RenderInputError(f"--out {out}: cannot write there ({exc.strerror})") from None
 
 
-def open_writer(out, fps: float, size: tuple[int, int]):
+def _check_target(out: Path, inputs) -> None:
+    from tsrsim.paths import check_output_target
+
+    if out.suffix or out.is_symlink() or not out.is_dir():  # (a directory of frames: an existing one is fine)
+        check_output_target(out, inputs=inputs)
+
+
+def open_writer(out, fps: float, size: tuple[int, int], inputs=()):
     """A frame sink for ``out``: ``.mp4`` (H.264), ``.gif``, ``.png`` (one still), or a directory
-    of PNG files (a path without a suffix). Checks the output can be written before any frame."""
+    of PNG files (a path without a suffix). Checks the output can be written before any frame:
+    never through a symbolic link, never over one of ``inputs`` (the log rendered), never a
+    device (:func:`tsrsim.paths.check_output_target`; docs/decisions/0301-output-files.md)."""
     out = Path(out)
     suffix = out.suffix.lower()
+    _check_target(out, inputs)
     if suffix in (".mp4", ".gif"):
         try:
             import imageio.v2 as imageio
@@ -556,6 +566,7 @@ def render_log(path, out, *, camera: str | None = None, fps: float = 30.0, speed
     from tsrsim.systems import make_system
 
     fps, speed = _check_positive("--fps", fps), _check_positive("--speed", speed)
+    _check_target(Path(out), (path,))  # (before the log is read: the log is never an output)
     if isinstance(size, str):
         size = _parse_size(size)
     scenario, model, _xml, log, _source = load_embedded(path)
@@ -581,7 +592,7 @@ def render_log(path, out, *, camera: str | None = None, fps: float = 30.0, speed
     if still and len(times) != 1:
         raise RenderInputError(f"--out {out}: a .png is one still; give --from T alone (or --to equal to it), "
                                f"or a directory for {len(times)} frames")
-    writer = open_writer(out, fps, size)
+    writer = open_writer(out, fps, size, inputs=(path,))
     bar = _progress(len(times), "render") if progress else None
     start = time.perf_counter()
     m, d = model, system.data
@@ -615,7 +626,7 @@ class LiveVideo:
     """
 
     def __init__(self, sim, out, *, fps: float = 30.0, size=DEFAULT_SIZE, camera: str | None = None,
-                 overlays: Sequence[str] | None = None, quality: str = "fast"):
+                 overlays: Sequence[str] | None = None, quality: str = "fast", inputs=()):
         from tsrsim.systems import make_system
 
         self.fps = _check_positive("--fps", fps)
@@ -627,7 +638,7 @@ class LiveVideo:
         spec = render_spec(self.system)
         self.renderer = FrameRenderer(self.system, spec, width=size[0], height=size[1], camera=camera,
                                       overlays=overlays, quality=quality, has_log=False)
-        self.writer = open_writer(out, self.fps, size)
+        self.writer = open_writer(out, self.fps, size, inputs=inputs)
         self.out, self.frames, self._next = Path(out), 0, 0.0
         self._original = sim.controller.step
         sim.controller.step = self._step

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from _hostile import assert_one_line, tsrsim_process
+from _hostile import REPO, assert_one_line, tsrsim_process
 from tsrsim.errors import OutputError
 from tsrsim.io.log import LogWriter, read_log
 
@@ -166,3 +166,37 @@ def test_an_output_folder_the_os_refuses_is_one_line_exit_2(cli):
                        "--out-dir", "/proc/self/no/such/dir", "--no-plot")
     assert code == 2
     assert_one_line(err)
+
+
+# ------------------------------------------------------------------ render --out, run --video
+@pytest.mark.parametrize("target", ["the_log", "symlink_to_file", "symlink_to_dir"])
+def test_render_out_never_over_its_log_nor_through_a_symlink(tmp_path, cli, real_logs, target):
+    log = tmp_path / "in.mcap"
+    log.write_bytes(real_logs["detumble"].read_bytes())
+    other = tmp_path / "other.mp4"
+    other.write_bytes(b"keep me")
+    frames = tmp_path / "frames"
+    frames.mkdir()
+    if target == "the_log":
+        out = log
+    else:
+        out = tmp_path / ("link.mp4" if target == "symlink_to_file" else "link_frames")
+        out.symlink_to(other if target == "symlink_to_file" else frames)
+    before = _digest(log)
+    code, _, err = cli("render", log, "--out", out, "--from", "0", "--to", "0.1")
+    assert code == 2, err
+    assert_one_line(err)
+    assert str(out) in err and ("input" in err or "symbolic link" in err), err
+    assert _digest(log) == before and other.read_bytes() == b"keep me" and not any(frames.iterdir())
+
+
+def test_run_video_never_over_the_runs_log_or_its_scenario(tmp_path, cli):
+    scenario = tmp_path / "s.yaml"
+    scenario.write_text(f"extends: {REPO / 'scenarios' / 'detumble.yaml'}\nduration_s: 0.1\n")
+    before = scenario.read_bytes()
+    for video in (scenario, tmp_path / "x.mcap"):
+        code, _, err = cli("run", scenario, "--out", tmp_path / "x.mcap", "--video", video, "--quiet")
+        assert code == 2, err
+        assert_one_line(err)
+        assert "--video" in err or "input of this run" in err, err
+    assert scenario.read_bytes() == before
