@@ -16,4 +16,9 @@ except KeyboardInterrupt:  # Ctrl-C / SIGTERM during the first imports: one line
     print("tsrsim: interrupted", file=sys.stderr)
     sys.exit(130)
 
-sys.exit(main())
+try:
+    _code = main()
+except KeyboardInterrupt:  # (between the import and main's own handlers)
+    print("tsrsim: interrupted", file=sys.stderr)
+    _code = 130
+sys.exit(_code)

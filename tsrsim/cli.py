@@ -414,18 +414,44 @@ def main(argv=None) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = _interrupt_handlers() if main_thread else {}
     code = None
+    swallowed = []  # an interrupt that arrived inside a finaliser (Python prints and drops it)
+    hook = sys.unraisablehook
+
+    def unraisable(info):
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            swallowed.append(info.exc_value)
+        else:
+            hook(info)
+
+    sys.unraisablehook = unraisable
+    def dropped() -> int:  # signals a log writer held during its close and dropped (tsrsim.io.log)
+        log_module = sys.modules.get("tsrsim.io.log")
+        return len(log_module.DROPPED_SIGNALS) if log_module is not None else 0
+
+    dropped_before = dropped()
     try:
-        code = _main(argv)
+        try:
+            code = _main(argv)
+        except KeyboardInterrupt:  # (arrived between _main's handlers and here)
+            code = None
+        if code is None or (code == EXIT_OK and (swallowed or dropped() > dropped_before)):
+            print("tsrsim: interrupted", file=sys.stderr)
+            code = EXIT_INTERRUPTED
         return code
     finally:
         # The process's own command, interrupted: the rest of a burst of signals is ignored (the
         # process is ending; a default action now would turn exit 130 into 143 or a traceback).
-        # Called with argv (in-process), the caller's handlers are put back.
+        # Called with argv (in-process), the caller's handlers are put back. An interrupt
+        # while they are put back is dropped (once ending, the code is decided).
         ending = code == EXIT_INTERRUPTED and argv is None
-        for sig, handler in previous.items():
-            signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
-        if main_thread and ending:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            sys.unraisablehook = hook
+            for sig, handler in previous.items():
+                signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
+            if main_thread and ending:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except KeyboardInterrupt:
+            pass
 
 
 def _main(argv) -> int:

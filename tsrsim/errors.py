@@ -55,6 +55,14 @@ class SimulationError(TsrsimError):
         super().__init__(f"simulation failed at t = {t:.9g} s: {quantity} {detail}")
 
 
+class LogAbandoned(LogWriteError, ValueError):
+    """A write to a log abandoned after its disk stalled (a signal arrived, the writer gave up,
+    and the signal's handler did not end the run). A ValueError too: what a write to a closed
+    writer raises."""
+
+    exit_code = 1
+
+
 class ControllerError(SimulationError):
     """A controller failed at the control step starting at ``t``: it raised, returned a
     command that is not a float array of the actuators' shape, or took longer than the run's

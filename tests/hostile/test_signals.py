@@ -3,6 +3,7 @@ tests/test_log.py (exit 130, a complete file, Ctrl-C within ~1 s whatever the di
 here: interrupts during start-up, bursts of SIGTERM, and what a stalled writer reports."""
 from __future__ import annotations
 
+import os
 import signal
 import subprocess
 import sys
@@ -86,3 +87,149 @@ def test_an_import_error_not_caused_by_an_interrupt_is_not_hidden(monkeypatch):
     monkeypatch.setattr(cli, "cmd_list", broken)
     with pytest.raises(ImportError):
         cli.main(["list"])
+
+
+# ------------------------------------------------ Ctrl-C at any moment (decision 0306)
+def _readable_or_absent(out: Path) -> None:
+    for p in (out, Path(str(out) + ".partial")):
+        if p.exists():
+            read_log(p)  # raises on a file that is not a log
+    assert not Path(str(out) + ".lock").exists()
+
+
+def test_ctrl_c_at_any_moment_of_a_run_is_exit_130_one_line_and_no_broken_file(tmp_path):
+    """The command in this process, SIGINT sent at many CPU-time offsets (a SIGPROF timer whose
+    handler sends it), dense around the log's creation: every interrupted command returns 130
+    with one line, no exception escapes, any file left is a readable log, no lock is left."""
+    import contextlib
+    import ctypes
+    import io
+
+    import numpy as np
+
+    import tsrsim.io.log as L
+    from tsrsim.cli import main
+
+    libc = ctypes.CDLL(None)
+    out = tmp_path / "x.mcap"
+    argv = ["run", "detumble", "--duration", "0.05", "--out", str(out), "--quiet"]
+    fired, marks = [], {}
+
+    def kick(signum, frame):
+        fired.append(1)
+        libc.kill(os.getpid(), signal.SIGINT)  # (not os.kill: the handler must run in the command's code)
+
+    real_init = L.LogWriter.__init__
+
+    def init(self, *a, **k):
+        marks["writer"] = time.process_time() - marks["c0"]
+        real_init(self, *a, **k)
+
+    def once(delay):
+        for p in (out, Path(str(out) + ".partial"), Path(str(out) + ".lock")):
+            p.unlink(missing_ok=True)
+        fired.clear()
+        err = io.StringIO()
+        marks["c0"] = time.process_time()
+        if delay:
+            signal.setitimer(signal.ITIMER_PROF, delay)
+        try:
+            with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+                code = main(argv)
+        finally:
+            signal.setitimer(signal.ITIMER_PROF, 0)
+        return code, err.getvalue(), bool(fired)
+
+    previous = signal.signal(signal.SIGPROF, kick)
+    L.LogWriter.__init__ = init
+    try:
+        assert once(0)[0] == 0  # (warm: the imports and compilations done)
+        assert once(0)[0] == 0
+        t_writer = marks["writer"]
+        total = time.process_time() - marks["c0"]
+        delays = np.unique(np.round(np.r_[np.linspace(0.001, total, 30), np.linspace(t_writer - 0.01, t_writer + 0.03, 70)], 5))
+        interrupted = 0
+        t0 = time.monotonic()
+        for delay in delays[delays > 0]:
+            code, err, hit = once(float(delay))
+            if not hit:
+                continue
+            interrupted += 1
+            assert code == 130, (delay, err)
+            assert_one_line(err)
+            _readable_or_absent(out)
+        assert time.monotonic() - t0 < 120
+    finally:
+        L.LogWriter.__init__ = real_init
+        signal.signal(signal.SIGPROF, previous)
+    assert interrupted >= 25  # (the timer fired inside the command that often: not vacuous)
+
+
+def test_ctrl_c_at_wall_clock_offsets_of_start_up_is_exit_130(tmp_path):
+    """The real command (python -m tsrsim): SIGINT at offsets through its start-up (imports,
+    model, log creation), counted from the moment Python's own start-up is done (a Ctrl-C
+    inside that is the interpreter's), four processes at a time."""
+    delays = [0.02, 0.3, 0.6, 0.9, 1.1, 1.3, 1.5, 1.7, 1.9, 2.2, 2.6, 3.0]
+    start = "import runpy, sys; print('up', flush=True); runpy.run_module('tsrsim', run_name='__main__', alter_sys=True)"
+    for batch in range(0, len(delays), 4):
+        procs = []
+        for i, delay in enumerate(delays[batch:batch + 4]):
+            out = tmp_path / f"w{batch + i}.mcap"
+            proc = subprocess.Popen([sys.executable, "-c", start, "run", "detumble", "--duration", "0.5", "--out", str(out),
+                                     "--quiet"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
+            assert proc.stdout.readline().strip() == "up"
+            procs.append((delay, out, proc, time.monotonic()))
+        for delay, out, proc, t_start in sorted(procs, key=lambda p: p[3] + p[0]):
+            time.sleep(max(0.0, t_start + delay - time.monotonic()))
+            proc.send_signal(signal.SIGINT)
+        for delay, out, proc, _ in procs:
+            _, err = proc.communicate(timeout=120)
+            if proc.returncode == 0:  # (finished before the signal: a complete log)
+                assert not read_log(out).truncated
+                continue
+            assert proc.returncode == 130, (delay, err)
+            assert_one_line(err)
+            _readable_or_absent(out)
+
+
+def _stalled(out, *extra, **popen):
+    proc = subprocess.Popen([sys.executable, "-c", STALLED_RUN, str(out), *extra], stdout=subprocess.PIPE,
+                            stderr=subprocess.PIPE, text=True, env=ENV, **popen)
+    assert proc.stdout.readline().strip() == "stalled"
+    return proc
+
+
+def test_a_stalled_writer_with_sigint_ignored_by_the_parent(tmp_path):
+    """SIGINT ignored by the parent (``cmd &``, a supervisor): it stays ignored, as asked (the
+    writer does not take it over); SIGTERM still ends the stalled run within a second or so,
+    exit 130, one line."""
+    proc = _stalled(tmp_path / "s.mcap", preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
+    try:
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        time.sleep(1.5)
+        assert proc.poll() is None  # ignored
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert time.monotonic() - t0 < 3.0
+    assert proc.returncode == 130, err
+    assert "Traceback" not in err and "could not be completed" in err and ".partial" in err
+
+
+def test_a_stalled_writer_whose_signal_handler_does_not_stop_the_run(tmp_path):
+    """A host's SIGINT handler that returns: the writer gives the log up (the disk hangs), the
+    run's next write says so in one line, exit 1, not the traceback of a closed writer."""
+    out = tmp_path / "s.mcap"
+    proc = _stalled(out, "noop")
+    try:
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGINT)
+        _, err = proc.communicate(timeout=30)
+    finally:
+        proc.kill()
+    assert proc.returncode == 1, err
+    assert_one_line(err)
+    assert "disk stopped accepting writes" in err and f"{out}.partial" in err

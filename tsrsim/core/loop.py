@@ -235,15 +235,15 @@ class Simulation:
         metrics follow its chunks as they are written (tsrsim.analysis.summary)."""
         from tsrsim.analysis.summary import make_metrics
 
-        log = self._create_log(path)
+        log = self._create_log(path)  # (it holds signals until the header's first record)
         try:
             self._write_header(log)
+            self._metrics = make_metrics(log.metadata)
+            log.tap(self._metrics.update, self._metrics.wants())
+            return log
         except BaseException:  # (an interrupt during the header: the file is still finished)
             log.close()
             raise
-        self._metrics = make_metrics(log.metadata)
-        log.tap(self._metrics.update, self._metrics.wants())
-        return log
 
     def _close_log(self, log, status: str) -> dict | None:
         """The run's end (its status) in the log, the log closed; the summary."""
@@ -458,7 +458,11 @@ class Simulation:
                 if log_path is not None:
                     log_path = Path(log_path)
                     log_path.parent.mkdir(parents=True, exist_ok=True)
-                    log = _StepLog(self, self._open_log(log_path))
+                    # (no interrupt is handled between the return and the stores: the writer
+                    # is never lost on its way here; docs/decisions/0306)
+                    step_log = _StepLog(self, None)
+                    step_log.log = self._open_log(log_path)
+                    log = step_log
                 # The forward pass after the physics steps serves the measurement (if the
                 # system needs it) and the log (if the system's log reads forward quantities).
                 forward = system.needs_forward(controller) or (log is not None and system.log_needs_forward)

@@ -55,7 +55,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tsrsim.errors import LogError, LogWriteError, OutputError
+from tsrsim.errors import LogAbandoned, LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -82,6 +82,11 @@ def sim_ns(t_s: float) -> int:
 
 
 # --------------------------------------------------------------------------- signals
+#: Signals a LogWriter held during its close and dropped there (the file completed instead):
+#: the command line still ends such a command as interrupted (exit 130).
+DROPPED_SIGNALS: list[int] = []
+
+
 class Terminated(SystemExit):
     """SIGTERM or SIGHUP turned into an exception by :func:`install_sigterm_handler`.
 
@@ -555,16 +560,48 @@ class LogWriter:
         self.path = os.fspath(path)
         self._pending_signal = None
         self._signalled = False
-        self._critical = False
+        # Signals are held from before the file exists until the end of the caller's first
+        # block (its header, inside the caller's try/close): an interrupt while the file is
+        # created can neither leave a file that is not a log nor lose the writer on its way
+        # to the caller (docs/decisions/0306-interrupts-while-a-log-is-created.md).
+        self._critical = self._starting = True
         self._abandoned = False
         self._closed = False
-        self._output = _Output(self.path)
+        self._output = self._sink = None
+        self._previous_handlers = {}
         try:
+            if threading.current_thread() is threading.main_thread():
+                for sig in _SIGNALS:  # (a signal the process ignores stays ignored: nohup, `cmd &`)
+                    if signal.getsignal(sig) != signal.SIG_IGN:
+                        self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
+            self._output = _Output(self.path)
             self._sink = _Sink(self._output.file, lambda: self._signalled)
             self._sink.name = self._output.partial
+            self._create(compression, comp, chunk_size, flush_every_s, profile)
         except BaseException:
-            self._output.release()
+            self._discard()
             raise
+
+    def _discard(self) -> None:
+        """Creation failed: no file is left (what was written is a header at most), the lock
+        released, the handlers put back. A held signal is dropped: the exception goes on."""
+        self._closed = True
+        try:
+            if self._sink is not None:
+                with contextlib.suppress(Exception, _Stalled):
+                    self._sink._buf = bytearray()
+                    self._sink.close()
+            if self._output is not None:
+                with contextlib.suppress(OSError):
+                    self._output.file.close()
+                with contextlib.suppress(OSError):
+                    os.unlink(self._output.partial)
+                self._output.release()
+        finally:
+            self._restore_handlers()
+            self._pending_signal = None
+
+    def _create(self, compression, comp, chunk_size, flush_every_s, profile) -> None:
         self._writer = Writer(self._sink, chunk_size=2**62, compression=comp[compression])
         self._chunk = _BlockChunk()
         self._writer._Writer__chunk_builder = self._chunk  # see the module docstring
@@ -584,10 +621,6 @@ class LogWriter:
         self.messages_written = 0
         self.metadata: dict[str, dict[str, str]] = {}  # the metadata records written, by name
         self._taps: list[tuple[Any, set[str] | None]] = []
-        self._previous_handlers = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in _SIGNALS:
-                self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
 
     # ---------------------------------------------------------------- signals
     def _on_signal(self, signum, frame) -> None:
@@ -603,9 +636,10 @@ class LogWriter:
         """SIGINT / SIGTERM / SIGHUP wait until the block's end; then their handler runs unless
         ``deliver`` is False (dropped). A writer stalled after a signal abandons the log.
         Nested blocks are part of the outermost one."""
-        if self._critical:
+        if self._critical and not self._starting:
             yield
             return
+        self._starting = False  # (the first block: it ends the hold of the creation)
         self._critical = True
         try:
             yield
@@ -616,6 +650,8 @@ class LogWriter:
         signum, self._pending_signal = self._pending_signal, None
         if signum is not None and deliver:
             _call_previous(self._previous_handlers.get(signum), signum, None)
+        elif signum is not None:
+            DROPPED_SIGNALS.append(signum)
 
     def _restore_handlers(self) -> None:
         for sig, handler in self._previous_handlers.items():
@@ -632,7 +668,13 @@ class LogWriter:
     # ---------------------------------------------------------------- records outside chunks
     def _check_open(self) -> None:
         if self._closed:
-            raise ValueError(f"{self.path}: LogWriter is closed")
+            self._closed_error()
+
+    def _closed_error(self):
+        if self._abandoned:  # (the disk stalled after a signal whose handler did not end the run)
+            raise LogAbandoned(f"{self._output.partial}: the disk stopped accepting writes; the log could not "
+                               f"be completed (what reached the disk is in this file; {self.path} is unchanged)")
+        raise ValueError(f"{self.path}: LogWriter is closed")
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record ``name`` (string keys and values), written to the file at once."""
@@ -778,7 +820,7 @@ class LogWriter:
     def _before(self, t_ns: int) -> None:
         """The checks of a message at ``t_ns``; closes the chunk at a flush time."""
         if self._closed:
-            raise ValueError(f"{self.path}: LogWriter is closed")
+            self._closed_error()
         if t_ns < self._t_last_ns:
             raise ValueError(f"t_ns must be >= 0 and non-decreasing: {t_ns} after {self._t_last_ns}")
         if t_ns >= self._next_flush_ns or self._pending_bytes > self._chunk_size:
@@ -914,7 +956,7 @@ class LogWriter:
         if self._previous_handlers:  # (main thread) the handlers may have changed since __init__
             for sig in _SIGNALS:     # (a caller's context ended): hold the signals here again,
                 current = signal.getsignal(sig)  # and put back what is current afterwards
-                if current != self._on_signal:
+                if current not in (self._on_signal, signal.SIG_IGN):
                     self._previous_handlers[sig] = current
                     signal.signal(sig, self._on_signal)
         try:
