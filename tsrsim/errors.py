@@ -32,6 +32,15 @@ class LogError(TsrsimError):
     exit_code = 2
 
 
+class LogFieldError(LogError, KeyError):
+    """A message of a log that its schema (or the reader of the field) does not accept: one
+    line naming the channel, the message's time, the field, what was expected and what is
+    there. A KeyError too (a field that is not there)."""
+
+    def __str__(self) -> str:  # (KeyError's own str quotes the message)
+        return str(self.args[0]) if self.args else ""
+
+
 class LogWriteError(TsrsimError, OSError):
     """Writing a run's log failed (a disk error in the writer thread). What was
     written before stays readable."""

@@ -135,3 +135,56 @@ def test_a_crc_mismatch_inside_an_uncompressed_chunk_is_skipped(tmp_path, real_l
     with pytest.warns(UserWarning, match="damaged chunk"):
         log = read_log(p)
         assert log.count("/dual_arm/state") == read_log(real_logs["detumble"]).count("/dual_arm/state")
+
+
+# ------------------------------------------ messages checked against the log's own schemas
+def _crafted(src, dst: Path, topic: str, schema: dict, messages: list) -> Path:
+    """``src``'s metadata and attachments, and one JSON channel ``topic`` with ``schema``."""
+    log = read_log(src)
+    with LogWriter(dst) as w:
+        for name, data in log.metadata.items():
+            w.add_metadata(name, data)
+        for name, data in log.attachments.items():
+            w.add_attachment(name, data, log.attachment_media_types.get(name, "application/octet-stream"))
+        cid = w.channel(topic, "hostile.Crafted", schema)
+        for i, m in enumerate(messages):
+            w.write(cid, i * 5_000_000, m)
+    return dst
+
+
+_NUMBERS = {"type": "object", "required": ["t", "L_z"],
+            "properties": {"t": {"type": "number"}, "L_z": {"type": "number"}, "P": {"type": "array", "items": {"type": "number"}}}}
+_CASES = {  # name: (system, topic, schema, messages, what the line says)
+    "wrong_type": ("detumble", "/dual_arm/momentum", _NUMBERS, [{"t": 0.0, "L_z": 1.0}, {"t": 0.005, "L_z": "abc"}],
+                   "message at t=0.005 s: field 'L_z' expected number, got str"),
+    "missing_field": ("detumble", "/dual_arm/momentum", _NUMBERS, [{"t": 0.0}],
+                      "message at t=0 s: field 'L_z' expected (required), got nothing"),
+    "wrong_item": ("detumble", "/dual_arm/momentum", _NUMBERS, [{"t": 0.0, "L_z": 1.0, "P": [1.0, "x", 3.0]}],
+                   "field 'P.1' expected number, got str"),
+    "wrong_shape": ("detumble", "/dual_arm/momentum", {"type": "object"}, [{"t": [0.0, 1.0]}, {"t": 0.005}],
+                    "message at t=0 s: field 't' expected a number, got list"),
+    "tsr_missing_field": ("vbar_capture", "/tsr/state", {"type": "object"}, [{"x": 1.0}],
+                          "message at t=0 s: field 't' expected a number, got nothing"),
+    "tsr_wrong_type": ("vbar_capture", "/tsr/command", {"type": "object", "properties": {"T": {"type": "number"}}},
+                       [{"t": 0.0, "T": "high"}], "field 'T' expected number, got str"),
+}
+
+
+@pytest.mark.parametrize("command", ["summary", "plot"])
+@pytest.mark.parametrize("case", list(_CASES))
+def test_a_message_its_schema_does_not_accept_is_named_in_one_line(tmp_path, cli, real_logs, monkeypatch, command, case):
+    """Checked as the messages are decoded (not by the command line's last-resort catch-all,
+    which is disabled here): the channel, the message's time, the field, expected and got."""
+    import tsrsim.cli
+
+    system, topic, schema, messages, says = _CASES[case]
+    bad = _crafted(real_logs[system], tmp_path / "crafted.mcap", topic, schema, messages)
+    monkeypatch.setattr(tsrsim.cli, "_LOG_READERS", ())  # no catch-all: a traceback would escape
+    args = [command, bad] + (["--out", tmp_path / "figs"] if command == "plot" else [])
+    code, _, err = cli(*args)
+    assert code == 2, err
+    assert_one_line(err)
+    if command == "summary":
+        assert f"channel {topic}" in err and says in err, err
+    else:  # (plot names a field its figures need and the message lacks in its own words)
+        assert topic in err and (says in err or "has no field" in err), err

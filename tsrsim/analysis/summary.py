@@ -160,8 +160,11 @@ def summarize_log(log: LogReader) -> dict:
         metrics = make_metrics(log.metadata)
     except LogError as exc:
         raise LogError(f"{log.path}: {exc}") from None
-    for batch in log.batches(metrics.wants()):
-        metrics.update(batch)
+    try:
+        for batch in log.batches(metrics.wants()):
+            metrics.update(batch)
+    except LogError as exc:  # a message its schema or the metrics do not accept: named, one line
+        raise LogError(str(exc) if str(exc).startswith(str(log.path)) else f"{log.path}: {exc}") from None
     try:
         out_metrics = assemble(log.metadata, metrics, truncated=log.truncated,
                                status=log.metadata.get(RUN_END_METADATA, {}).get("status"))

@@ -55,7 +55,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tsrsim.errors import LogAbandoned, LogError, LogWriteError, OutputError
+from tsrsim.errors import LogAbandoned, LogFieldError, LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -1022,14 +1022,30 @@ class Columns:
         return True
 
     def __getitem__(self, key: str) -> np.ndarray:
+        """The field's values (numbers, booleans or text of every message); a field that is
+        not there, or mixed values, a :class:`LogFieldError` naming the message and the value."""
         v = self.cols.get(key)
-        if v is not None:
-            return v
-        head, _, idx = key.rpartition(".")
-        a = self.cols.get(head)
-        if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
-            return a[:, int(idx)]
-        raise KeyError(f"{self.topic}: no field {key!r}")
+        if v is None:
+            head, _, idx = key.rpartition(".")
+            a = self.cols.get(head)
+            if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
+                v = a[:, int(idx)]
+        if v is None:
+            t = f"{self.t_ns[0] / 1e9:.9g}" if len(self.t_ns) else "?"
+            raise LogFieldError(f"channel {self.topic} message at t={t} s: field {key!r} expected a number, "
+                                f"got nothing (its fields: {', '.join(list(self.cols)[:8]) or 'none'})")
+        if v.dtype.kind == "O":  # (mixed: numbers and text, lists of several lengths)
+            self._not_numbers(key, v)
+        return v
+
+    def _not_numbers(self, key: str, v: np.ndarray):
+        for i, x in enumerate(v.reshape(len(v), -1) if v.ndim > 1 else v):
+            values = x.tolist() if isinstance(x, np.ndarray) else [x]
+            if not all(type(e) in (int, float, bool) or e is None for e in values):
+                got = next(e for e in values if not (type(e) in (int, float, bool) or e is None))
+                raise LogFieldError(f"channel {self.topic} message at t={self.t_ns[i] / 1e9:.9g} s: field {key!r} "
+                                    f"expected a number, got {type(got).__name__} {repr(got)[:40]}")
+        raise LogFieldError(f"channel {self.topic}: field {key!r} expected numbers of one shape, got {v.dtype}")
 
     def names(self, prefix: str) -> list[str]:
         """The fields directly under dict field ``prefix`` (``names("u")``: the actuators)."""
@@ -1193,6 +1209,9 @@ def _read_varint(data, pos: int) -> tuple[int, int]:
         shift += 7
 
 
+_PB_TYPE = {1: "double", 2: "float", 3: "int64", 5: "int32", 8: "bool", 9: "string", 11: "message", 12: "bytes"}
+
+
 class _Decoder:
     """Decodes the protobuf messages tsrsim writes (doubles, packed doubles, nested messages)
     from the channel's FileDescriptorSet; learns the fixed layout from the first message."""
@@ -1243,7 +1262,8 @@ class _Decoder:
             fd = fields.get(tag >> 3)
             wire = tag & 7
             if fd is None:
-                raise LogError(f"protobuf field number {tag >> 3} not in the schema")
+                raise LogError(f"field number {tag >> 3} expected one of the schema's "
+                               f"({', '.join(str(n) for n in sorted(fields))}), got {tag >> 3}")
             path = prefix + (fd.name,)
             if wire == 1 and fd.type == F.TYPE_DOUBLE:
                 out[fd.name] = struct.unpack_from("<d", data, pos)[0]
@@ -1259,10 +1279,10 @@ class _Decoder:
                     if runs is not None:
                         runs[path] = (pos, -(n // 8))  # negative: an array
                 else:
-                    raise LogError(f"protobuf field {fd.name!r}: type {fd.type} is not supported")
+                    raise LogError(f"field {fd.name!r}: protobuf type {_PB_TYPE.get(fd.type, fd.type)} is not supported")
                 pos += n
             else:
-                raise LogError(f"protobuf field {fd.name!r}: wire type {wire} is not supported")
+                raise LogError(f"field {fd.name!r} expected {_PB_TYPE.get(fd.type, fd.type)}, got protobuf wire type {wire}")
         if len(out) < len(desc.field):  # proto3: a field left out has its default value
             out = {fd.name: out[fd.name] if fd.name in out else self._default(fd) for fd in desc.field}
         return out
@@ -1275,6 +1295,44 @@ class _Decoder:
         if fd.type == F.TYPE_MESSAGE:
             return self._walk(b"", 0, 0, self._types[fd.type_name], (), None)
         return 0.0
+
+
+_JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
+               "array": (list,), "object": (dict,), "null": (type(None),)}
+
+
+def _json_problem(value, schema: dict, where: str) -> str | None:
+    """What in ``value`` breaks ``schema`` (its ``type``, an object's ``required`` fields and
+    ``properties``, an array's ``items``), or None. Other keywords are not checked."""
+    kind = schema.get("type")
+    if kind is not None:
+        kinds = kind if isinstance(kind, list) else [kind]
+        ok = False
+        for k in kinds:
+            types = _JSON_TYPES.get(k)
+            if types is None or (isinstance(value, types) and not (k in ("number", "integer") and type(value) is bool)):
+                ok = True
+                break
+        if not ok:
+            got = "null" if value is None else type(value).__name__
+            return f"field {where or '(message)'!r} expected {' or '.join(map(str, kinds))}, got {got} {repr(value)[:40]}"
+    if isinstance(value, dict):
+        for name in schema.get("required", ()):
+            if name not in value:
+                return f"field {where + name!r} expected (required), got nothing"
+        props = schema.get("properties")
+        if isinstance(props, dict):
+            for name, sub in props.items():
+                if name in value and isinstance(sub, dict):
+                    problem = _json_problem(value[name], sub, f"{where}{name}.")
+                    if problem:
+                        return problem.replace(f"'{where}{name}.'", f"'{where}{name}'")
+    elif isinstance(value, list) and isinstance(schema.get("items"), dict):
+        for i, item in enumerate(value[:10_000]):
+            problem = _json_problem(item, schema["items"], f"{where.rstrip('.')}.{i}.")
+            if problem:
+                return problem.replace(f".{i}.'", f".{i}'")
+    return None
 
 
 class _Topic:
@@ -1584,13 +1642,32 @@ class LogReader:
         return dec
 
     def _decode(self, channel: Channel, message: Message) -> dict:
+        """The message as a dict, checked against its channel's schema as it is decoded
+        (protobuf: the FileDescriptorSet's field numbers, wire types and types; JSON: the JSON
+        schema's required fields and types, :func:`_json_problem`)."""
         try:
             if channel.message_encoding == "json":
-                return orjson.loads(message.data)
+                msg = orjson.loads(message.data)
+                problem = _json_problem(msg, self._json_schema(channel), "")
+                if problem:
+                    raise LogFieldError(problem)
+                return msg
             return self._decoder(channel).decode(message.data)
-        except (orjson.JSONDecodeError, struct.error, IndexError, ValueError) as exc:
-            raise LogError(f"{self.path}: message on {channel.topic!r} at log time {message.log_time} "
-                           f"cannot be decoded: {exc}") from None
+        except (orjson.JSONDecodeError, struct.error, IndexError, ValueError, LogError) as exc:
+            raise LogFieldError(f"{self.path}: channel {channel.topic} message at t="
+                                f"{(message.log_time - RUN_EPOCH_NS) / 1e9:.9g} s: {exc}") from None
+
+    def _json_schema(self, channel: Channel) -> dict:
+        cache = self.__dict__.setdefault("_json_schemas", {})
+        schema = cache.get(channel.schema_id)
+        if schema is None:
+            record = self._schemas.get(channel.schema_id)
+            try:
+                schema = orjson.loads(record.data) if record is not None and record.data else {}
+            except orjson.JSONDecodeError:
+                raise LogError(f"{self.path}: channel {channel.topic}: its JSON schema is not JSON") from None
+            cache[channel.schema_id] = schema = schema if isinstance(schema, dict) else {}
+        return schema
 
     def iter_messages(self, topics: str | Iterable[str] | None = None) -> Iterator[tuple[int, dict]]:
         """``(t_ns, message)`` of one topic (a str), in time order, streamed; with several
