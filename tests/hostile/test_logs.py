@@ -110,7 +110,7 @@ def test_one_bad_chunk_does_not_hide_the_later_ones(tmp_path, real_logs):
     with open(real_logs["detumble"], "rb") as f:
         chunks = sorted(make_reader(f).get_summary().chunk_indexes, key=lambda c: c.chunk_start_offset)
     assert len(chunks) >= 3
-    c = chunks[1]  # (the first holds the channel records a file without a summary needs)
+    c = chunks[1]
     data[c.chunk_start_offset + c.chunk_length - 20] ^= 0xFF
     for name, blob in (("indexed", bytes(data)), ("no_summary", bytes(data[:chunks[-1].chunk_start_offset
                                                                             + chunks[-1].chunk_length]))):
@@ -188,3 +188,48 @@ def test_a_message_its_schema_does_not_accept_is_named_in_one_line(tmp_path, cli
         assert f"channel {topic}" in err and says in err, err
     else:  # (plot names a field its figures need and the message lacks in its own words)
         assert topic in err and (says in err or "has no field" in err), err
+
+
+def test_a_partial_log_whose_first_chunk_is_damaged_keeps_its_channels(tmp_path):
+    """A killed run's ``.partial`` (no summary) with its first chunk bit-flipped: the channel
+    definitions are outside the chunks (decision 0308), so the later chunks are read."""
+    import signal
+    import time as _time
+
+    from mcap.exceptions import McapError
+    from mcap.records import Chunk
+    from mcap.stream_reader import StreamReader
+
+    from _hostile import tsrsim_process
+
+    out = tmp_path / "killed.mcap"
+    proc = tsrsim_process("run", "detumble", "--duration", "3000", "--out", out, "--quiet")
+    partial = Path(str(out) + ".partial")
+    deadline = _time.monotonic() + 120
+    while not (partial.exists() and partial.stat().st_size > 800_000) and _time.monotonic() < deadline:
+        _time.sleep(0.05)
+    proc.send_signal(signal.SIGKILL)
+    proc.communicate(timeout=30)
+    data = bytearray(partial.read_bytes())
+    with open(partial, "rb") as f:
+        stream = StreamReader(f, emit_chunks=True)
+        starts, first = [], None
+        try:
+            for record in stream.records:
+                if isinstance(record, Chunk):
+                    starts.append(record)
+                    if first is None:
+                        first = f.tell()
+        except McapError:  # (the killed run's last record is cut short)
+            pass
+    assert len(starts) >= 3, len(starts)
+    data[first - 100] ^= 0xFF  # inside the first chunk's records
+    damaged = tmp_path / "damaged.mcap.partial"
+    damaged.write_bytes(bytes(data))
+    with pytest.warns(UserWarning, match="damaged chunk"):
+        log = read_log(damaged)
+        t, _ = log.series("/dual_arm/state", "q.base_x")
+    assert len(log.bad_chunks) == 1 and log.truncated
+    t_ns = np.round(t * 1e9).astype(np.int64) + RUN_EPOCH_NS
+    assert t_ns[0] > starts[0].message_end_time  # the first chunk's messages are gone ...
+    assert t_ns[-1] >= starts[-2].message_end_time  # ... the later chunks are read

@@ -450,11 +450,16 @@ class _BlockChunk:
     def count(self) -> int:
         return self._records.count + len(self._data)
 
+    #: Where schema and channel records go: the file's data section outside chunks (the
+    #: Writer's own record builder, set by LogWriter), so that a damaged chunk cannot take the
+    #: channel definitions of a log without a summary with it (docs/decisions/0308).
+    outside = None
+
     def add_schema(self, schema: Schema) -> None:
-        schema.write(self._records)
+        schema.write(self._records if self.outside is None else self.outside)
 
     def add_channel(self, channel: Channel) -> None:
-        channel.write(self._records)
+        channel.write(self._records if self.outside is None else self.outside)
 
     def add_message(self, message: Message) -> None:  # pragma: no cover - guarded
         raise RuntimeError("LogWriter writes messages a chunk at a time (LogWriter.write)")
@@ -605,6 +610,7 @@ class LogWriter:
         self._writer = Writer(self._sink, chunk_size=2**62, compression=comp[compression])
         self._chunk = _BlockChunk()
         self._writer._Writer__chunk_builder = self._chunk  # see the module docstring
+        self._chunk.outside = self._writer._Writer__record_builder
         self._stats = self._writer._Writer__statistics
         self._writer.start(profile=profile, library=_LIBRARY)
         self._sink.flush()
