@@ -200,3 +200,48 @@ def test_run_video_never_over_the_runs_log_or_its_scenario(tmp_path, cli):
         assert_one_line(err)
         assert "--video" in err or "input of this run" in err, err
     assert scenario.read_bytes() == before
+
+
+def _read_only_run(tmp_path, argv_of):
+    """Run ``python -m tsrsim argv_of(dir)`` with ``dir`` on a really read-only file system: a
+    tmpfs remounted read-only in a user and mount namespace of its own (``unshare``: root cannot
+    write there either, unlike a chmod 0555 folder). Where namespaces are not allowed: a 0555
+    folder for a user other than root, or /sys (refused to root too). Returns (code, err, how)."""
+    import shlex
+    import shutil
+    import subprocess
+    import sys
+
+    from _hostile import ENV, REPO
+
+    mnt = tmp_path / "mnt"
+    mnt.mkdir()
+    probe = subprocess.run(["unshare", "--user", "--map-root-user", "--mount", "true"], capture_output=True) \
+        if shutil.which("unshare") else None
+    if probe is not None and probe.returncode == 0:
+        cmd = " ".join(shlex.quote(a) for a in [sys.executable, "-m", "tsrsim", *map(str, argv_of(mnt))])
+        script = (f"mount -t tmpfs none {shlex.quote(str(mnt))} && mkdir {shlex.quote(str(mnt / 'existing'))} && "
+                  f"mount -o remount,ro {shlex.quote(str(mnt))} && exec {cmd}")
+        proc = subprocess.run(["unshare", "--user", "--map-root-user", "--mount", "sh", "-c", script],
+                              capture_output=True, text=True, env=ENV, cwd=REPO, timeout=300)
+        return proc.returncode, proc.stderr, "read-only mount"
+    if os.geteuid() != 0:
+        (mnt / "existing").mkdir()
+        mnt.chmod(0o555)
+        (mnt / "existing").chmod(0o555)
+        base, how = mnt, "0555 folder"
+    else:
+        base, how = Path("/sys"), "/sys"
+    proc = subprocess.run([sys.executable, "-m", "tsrsim", *map(str, argv_of(base))], capture_output=True, text=True,
+                          env=ENV, cwd=REPO, timeout=300)
+    return proc.returncode, proc.stderr, how
+
+
+@pytest.mark.parametrize("where", ["new_folder", "existing_folder"])
+def test_compare_out_dir_on_a_read_only_file_system_is_one_line_exit_2(tmp_path, where):
+    sub = "out" if where == "new_folder" else "existing"
+    code, err, how = _read_only_run(tmp_path, lambda d: ["compare", "detumble", "--controller", "tde_asmc,zero",
+                                                          "--duration", "0.2", "--out-dir", d / sub, "--no-plot"])
+    assert code == 2, (how, err)
+    assert_one_line(err)
+    assert sub in err, err
