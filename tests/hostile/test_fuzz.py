@@ -1,6 +1,8 @@
 """Property-based fuzzing (Hypothesis) of the scenario loader, the ``--set`` parser and the log
 reader (issue 12). The properties: the exit code is one README documents (0, 1, 2, 130), no
-traceback, each example within 10 s, and a complete log read is never damaged.
+traceback, each example within 10 s and 500 MB (its peak resident memory above the resident
+memory at its start: Linux's VmHWM, reset for each example through /proc/self/clear_refs), and
+a complete log read is never damaged.
 
 CI runs a bounded number of examples (TSRSIM_FUZZ_EXAMPLES, default 15 per property; the run
 of a scenario is always few); ``TSRSIM_FUZZ_EXAMPLES=500 pytest tests/hostile/test_fuzz.py``
@@ -29,6 +31,45 @@ FUZZ = settings(max_examples=N, deadline=None, database=None, derandomize=os.env
                                        HealthCheck.data_too_large])
 SLOW = settings(FUZZ, max_examples=max(3, N // 5))
 PER_EXAMPLE_S = 10.0
+PER_EXAMPLE_MB = 500.0
+
+
+def _vm_mb(key: str) -> float | None:
+    try:
+        with open("/proc/self/status") as f:
+            for line in f:
+                if line.startswith(key + ":"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        pass
+    return None
+
+
+def _start() -> tuple[float, float | None]:
+    """An example starts: its clock, and the resident memory its peak is measured from (the
+    peak reset to the current resident memory; None where Linux's /proc does not allow it)."""
+    base = None
+    try:
+        with open("/proc/self/clear_refs", "w") as f:
+            f.write("5")  # VmHWM := VmRSS
+        base = _vm_mb("VmRSS")
+    except OSError:
+        import resource
+
+        base = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0  # (a peak: an upper bound)
+    return time.perf_counter(), base
+
+
+def _check(start: tuple[float, float | None], limit_s: float) -> None:
+    """The example stayed within ``limit_s`` of wall time and PER_EXAMPLE_MB of memory."""
+    t0, base = start
+    assert time.perf_counter() - t0 < limit_s
+    peak = _vm_mb("VmHWM")
+    if peak is None:
+        import resource
+
+        peak = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+    assert peak - base < PER_EXAMPLE_MB, f"peak resident memory {peak - base:.0f} MB above the example's start"
 
 
 def _main(*argv) -> tuple[int, str]:
@@ -36,10 +77,10 @@ def _main(*argv) -> tuple[int, str]:
     from tsrsim.cli import main
 
     err = io.StringIO()
-    t0 = time.perf_counter()
+    t0 = _start()
     with contextlib.redirect_stdout(io.StringIO()), contextlib.redirect_stderr(err):
         code = main([str(a) for a in argv])
-    assert time.perf_counter() - t0 < PER_EXAMPLE_S * 3  # (a command may build a model: a few s)
+    _check(t0, PER_EXAMPLE_S * 3)  # (a command may build a model: a few s)
     assert code in EXIT_CODES, (code, err.getvalue())
     assert "Traceback" not in err.getvalue()
     return code, err.getvalue()
@@ -113,12 +154,12 @@ def test_fuzz_loader_accepts_or_refuses_in_one_line(tmp_path_factory, data):
 
     p = tmp_path_factory.mktemp("fz") / "s.yaml"
     p.write_text(_dump(data))
-    t0 = time.perf_counter()
+    t0 = _start()
     try:
         load_scenario(p)
     except TsrsimError as exc:
         assert "\n" not in str(exc) and len(str(exc)) < 2000
-    assert time.perf_counter() - t0 < PER_EXAMPLE_S
+    _check(t0, PER_EXAMPLE_S)
 
 
 @FUZZ
@@ -129,10 +170,10 @@ def test_fuzz_raw_yaml_text(tmp_path_factory, text):
 
     p = tmp_path_factory.mktemp("fz") / "raw.yaml"
     p.write_bytes(text.encode("utf-8", "surrogatepass"))
-    t0 = time.perf_counter()
+    t0 = _start()
     with contextlib.suppress(TsrsimError):
         load_scenario(p)
-    assert time.perf_counter() - t0 < PER_EXAMPLE_S
+    _check(t0, PER_EXAMPLE_S)
 
 
 @FUZZ
@@ -144,10 +185,10 @@ def test_fuzz_raw_yaml_text(tmp_path_factory, text):
 def test_fuzz_set_parser(text):
     from tsrsim.scenario import load_scenario
 
-    t0 = time.perf_counter()
+    t0 = _start()
     with contextlib.suppress(TsrsimError):
         load_scenario("detumble", [text])
-    assert time.perf_counter() - t0 < PER_EXAMPLE_S
+    _check(t0, PER_EXAMPLE_S)
 
 
 @SLOW
@@ -212,7 +253,7 @@ def test_fuzz_log_reader(tmp_path_factory, log_bytes, data):
     blob = data.draw(damaged(original, chunks))
     p = tmp_path_factory.mktemp("fzlog") / "d.mcap"
     p.write_bytes(blob)
-    t0 = time.perf_counter()
+    t0 = _start()
     code, err = _main("summary", p, "--json")
     assert code in (0, 2), err
     from tsrsim.io.log import read_log
@@ -222,5 +263,16 @@ def test_fuzz_log_reader(tmp_path_factory, log_bytes, data):
         for topic in list(log.topics):
             for _ in log.iter_messages(topic):
                 pass
-    assert time.perf_counter() - t0 < PER_EXAMPLE_S * 2
+    _check(t0, PER_EXAMPLE_S * 2)
     assert hashlib.sha256(path.read_bytes()).digest() == hashlib.sha256(original).digest()  # never damaged
+
+
+def test_the_per_example_memory_bound_fails_an_example_that_exceeds_it():
+    import numpy as np
+
+    t0 = _start()
+    a = np.ones(int((PER_EXAMPLE_MB + 100) * 2**20 / 8))  # touched: resident
+    del a
+    with pytest.raises(AssertionError, match="peak resident memory"):
+        _check(t0, PER_EXAMPLE_S)
+    _check(_start(), PER_EXAMPLE_S)  # (the next example starts from its own resident memory)
