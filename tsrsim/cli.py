@@ -84,6 +84,17 @@ def _progress_bar(duration):
     return update, bar.close
 
 
+def _controller_timeout() -> float | None:
+    """A controller step's wall-time limit: TSRSIM_CONTROLLER_TIMEOUT_S, else the loop's."""
+    from tsrsim.core import loop
+    from tsrsim.core.watchdog import limit_from_env
+
+    try:
+        return limit_from_env(loop.Simulation.run.__kwdefaults__["controller_timeout_s"])
+    except ValueError as exc:
+        raise TsrsimError(str(exc)) from None
+
+
 def cmd_run(args) -> int:
     from tsrsim.analysis.summary import format_table
 
@@ -96,10 +107,17 @@ def cmd_run(args) -> int:
     if getattr(args, "video", None):
         from tsrsim.render import LiveVideo
 
-        video = LiveVideo(sim, args.video, fps=args.fps, size=args.size)
+        from tsrsim.scenario.loader import scenario_files
+
+        inputs = (*scenario_files(args.scenario), *((out,) if out is not None else ()))
+        if out is not None and os.path.abspath(args.video) == os.path.abspath(out):
+            from tsrsim.errors import OutputError
+
+            raise OutputError(f"--video {args.video}: is the run's log (--out); give another name")
+        video = LiveVideo(sim, args.video, fps=args.fps, size=args.size, inputs=inputs)
     progress, close = _progress_bar(sc.duration_s)
     try:
-        result = sim.run(out, progress=progress)
+        result = sim.run(out, progress=progress, controller_timeout_s=_controller_timeout())
     finally:
         close()
         if video is not None:
@@ -396,18 +414,44 @@ def main(argv=None) -> int:
     main_thread = threading.current_thread() is threading.main_thread()
     previous = _interrupt_handlers() if main_thread else {}
     code = None
+    swallowed = []  # an interrupt that arrived inside a finaliser (Python prints and drops it)
+    hook = sys.unraisablehook
+
+    def unraisable(info):
+        if isinstance(info.exc_value, KeyboardInterrupt):
+            swallowed.append(info.exc_value)
+        else:
+            hook(info)
+
+    sys.unraisablehook = unraisable
+    def dropped() -> int:  # signals a log writer held during its close and dropped (tsrsim.io.log)
+        log_module = sys.modules.get("tsrsim.io.log")
+        return len(log_module.DROPPED_SIGNALS) if log_module is not None else 0
+
+    dropped_before = dropped()
     try:
-        code = _main(argv)
+        try:
+            code = _main(argv)
+        except KeyboardInterrupt:  # (arrived between _main's handlers and here)
+            code = None
+        if code is None or (code == EXIT_OK and (swallowed or dropped() > dropped_before)):
+            print("tsrsim: interrupted", file=sys.stderr)
+            code = EXIT_INTERRUPTED
         return code
     finally:
         # The process's own command, interrupted: the rest of a burst of signals is ignored (the
         # process is ending; a default action now would turn exit 130 into 143 or a traceback).
-        # Called with argv (in-process), the caller's handlers are put back.
+        # Called with argv (in-process), the caller's handlers are put back. An interrupt
+        # while they are put back is dropped (once ending, the code is decided).
         ending = code == EXIT_INTERRUPTED and argv is None
-        for sig, handler in previous.items():
-            signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
-        if main_thread and ending:
-            signal.signal(signal.SIGINT, signal.SIG_IGN)
+        try:
+            sys.unraisablehook = hook
+            for sig, handler in previous.items():
+                signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
+            if main_thread and ending:
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+        except KeyboardInterrupt:
+            pass
 
 
 def _main(argv) -> int:

@@ -32,6 +32,15 @@ class LogError(TsrsimError):
     exit_code = 2
 
 
+class LogFieldError(LogError, KeyError):
+    """A message of a log that its schema (or the reader of the field) does not accept: one
+    line naming the channel, the message's time, the field, what was expected and what is
+    there. A KeyError too (a field that is not there)."""
+
+    def __str__(self) -> str:  # (KeyError's own str quotes the message)
+        return str(self.args[0]) if self.args else ""
+
+
 class LogWriteError(TsrsimError, OSError):
     """Writing a run's log failed (a disk error in the writer thread). What was
     written before stays readable."""
@@ -53,6 +62,14 @@ class SimulationError(TsrsimError):
         # 9 significant digits: the control step's time as the command line prints it
         # (t_end, 3 decimals), without 6-digit rounding past 1000 s.
         super().__init__(f"simulation failed at t = {t:.9g} s: {quantity} {detail}")
+
+
+class LogAbandoned(LogWriteError, ValueError):
+    """A write to a log abandoned after its disk stalled (a signal arrived, the writer gave up,
+    and the signal's handler did not end the run). A ValueError too: what a write to a closed
+    writer raises."""
+
+    exit_code = 1
 
 
 class ControllerError(SimulationError):

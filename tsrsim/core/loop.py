@@ -41,6 +41,7 @@ import numba
 import controllers
 from tsrsim import __version__
 from tsrsim.errors import ControllerError, LogError, ScenarioError, SimulationError
+from tsrsim.core.watchdog import StepTimeout, Watchdog
 from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
 from tsrsim.io.schemas import CONTROLLER_STATE_SCHEMA
@@ -55,8 +56,10 @@ _WARNING_NAMES = {int(v): k for k, v in mujoco.mjtWarning.__members__.items() if
 ABSURD = float(mujoco.mjMAXVAL)
 
 #: Wall time (s) one ``controller.step`` may take before the run stops with a ControllerError
-#: (checked when it returns; generous: a compiled law's first call compiles it).
+#: (generous: a compiled law's first call compiles it). A step that does not return is
+#: interrupted by tsrsim.core.watchdog (``tsrsim run``: TSRSIM_CONTROLLER_TIMEOUT_S).
 CONTROLLER_TIMEOUT_S = 60.0
+_TIMED_OUT = "step took longer than its limit: did not return within {:g} s (interrupted)"
 
 
 @numba.njit(cache=True)
@@ -240,15 +243,15 @@ class Simulation:
         metrics follow its chunks as they are written (tsrsim.analysis.summary)."""
         from tsrsim.analysis.summary import make_metrics
 
-        log = self._create_log(path)
+        log = self._create_log(path)  # (it holds signals until the header's first record)
         try:
             self._write_header(log)
+            self._metrics = make_metrics(log.metadata)
+            log.tap(self._metrics.update, self._metrics.wants())
+            return log
         except BaseException:  # (an interrupt during the header: the file is still finished)
             log.close()
             raise
-        self._metrics = make_metrics(log.metadata)
-        log.tap(self._metrics.update, self._metrics.wants())
-        return log
 
     def _close_log(self, log, status: str) -> dict | None:
         """The run's end (its status) in the log, the log closed; the summary."""
@@ -446,7 +449,7 @@ class Simulation:
         duration = sc.duration_s if duration is None else float(duration)
         dt_ns = int(round(sc.control.period_s * 1e9))
         t0_wall = time.perf_counter()
-        run, status, summary = None, "completed", None
+        run, status, summary, late = None, "completed", None, None
         try:
             # Signal handlers can only be set from the main thread: a run in another thread
             # leaves SIGTERM to the main thread's handler.
@@ -466,6 +469,11 @@ class Simulation:
                         run.end()
         except (KeyboardInterrupt, mcaplog.Terminated):
             status = "interrupted"
+        except StepTimeout:  # (another thread's step interrupted just after it returned)
+            status = "failed"
+            k_late = run.k if run is not None else 0
+            late = self._controller_error(k_late * dt_ns / 1e9, _TIMED_OUT.format(
+                math.inf if controller_timeout_s is None else float(controller_timeout_s)))
         except BaseException:
             status = "failed"  # (in the log's end record; the exception goes on)
             raise
@@ -478,10 +486,11 @@ class Simulation:
             progress(t_end, duration)
         states = run.states if run is not None else None
         return RunResult(
-            scenario=sc, controller=sc.controller.name, status=run.status if run is not None else status,
+            scenario=sc, controller=sc.controller.name,
+            status=run.status if run is not None and late is None else status,
             t_end=t_end, n_control_steps=k,
             wall_time_s=time.perf_counter() - t0_wall, log_path=Path(log_path) if log_path else None,
-            error=run.error if run is not None else None,
+            error=late or (run.error if run is not None else None),
             states=np.array(states) if states is not None else None, _summary=summary,
         )
 
@@ -538,12 +547,18 @@ class Run:
         sim._warning_messages = []
         self._external = system.external_context(sim.external)
         self._external.__enter__()
+        self.budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
+        self._watch = Watchdog(self.budget).__enter__()  # (a step that does not return: interrupted)
         try:
             mujoco.mj_forward(self.m, self.d)
             if log_path is not None:
                 log_path = Path(log_path)
                 log_path.parent.mkdir(parents=True, exist_ok=True)
-                self.log = _StepLog(sim, sim._open_log(log_path))
+                # (no interrupt is handled between the return and the stores: the writer
+                # is never lost on its way here; docs/decisions/0306)
+                step_log = _StepLog(sim, None)
+                step_log.log = sim._open_log(log_path)
+                self.log = step_log
             self.write_command = commands(self.log.log) if commands is not None and self.log is not None else None
             self.log_path = log_path
             # The forward pass after the physics steps serves the measurement (if the
@@ -553,7 +568,6 @@ class Run:
             self.before, self.control, self.physics = system.before_control, controller.step, system.step
             self.log_step = self.log.step if self.log is not None else None
             self.ushape = self.u.shape
-            self.budget = math.inf if controller_timeout_s is None else float(controller_timeout_s)
             # The initial state, and warnings before the first step (the counters must start at 0).
             err = sim._warning_error(0.0, "before the first step") or sim._bad_state(0.0)
             if err is not None:
@@ -582,7 +596,7 @@ class Run:
         before, control, apply, measure, physics = self.before, self.control, self.apply, self.measure, self.physics
         record_applied, log_step, states, frame_every = self.record_applied, self.log_step, self.states, self.frame_every
         forward, m, d, warned, residual = self.forward, self.m, self.d, self.warned, self.residual
-        write_command = self.write_command
+        write_command, slot = self.write_command, self._watch.slot
         within, ndarray, clock, mj_forward, stop, frames_flag = _within, np.ndarray, time.perf_counter, \
             mujoco.mj_forward, self._stop, _FLAG_FRAMES
 
@@ -592,10 +606,15 @@ class Run:
             t = t_ns / 1e9
             before(t)
             if action is None or residual:
-                w0 = clock()
+                w0 = slot[0] = clock()
                 try:
                     cmd = control(t, run.meas)
+                    slot[0] = 0.0
+                except StepTimeout:  # (the watchdog: the step did not return within the limit)
+                    slot[0] = 0.0
+                    return stop(sim._controller_error(t, _TIMED_OUT.format(budget)))
                 except Exception as exc:  # (a user's law: reported with its name, the log kept)
+                    slot[0] = 0.0
                     return stop(sim._controller_error(t, f"raised {type(exc).__name__}: {exc}"))
                 if clock() - w0 > budget:
                     return stop(sim._controller_error(
@@ -688,6 +707,7 @@ class Run:
         self.closed, self.status = True, status
         try:
             _warning_route(False, self.warned)
+            self._watch.__exit__(None, None, None)
             self._external.__exit__(None, None, None)
         finally:
             if self.log is not None:

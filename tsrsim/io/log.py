@@ -55,7 +55,7 @@ from mcap.records import Attachment, Channel, Chunk, Message, Metadata, Schema
 from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
-from tsrsim.errors import LogError, LogWriteError, OutputError
+from tsrsim.errors import LogAbandoned, LogFieldError, LogError, LogWriteError, OutputError
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -82,6 +82,11 @@ def sim_ns(t_s: float) -> int:
 
 
 # --------------------------------------------------------------------------- signals
+#: Signals a LogWriter held during its close and dropped there (the file completed instead):
+#: the command line still ends such a command as interrupted (exit 130).
+DROPPED_SIGNALS: list[int] = []
+
+
 class Terminated(SystemExit):
     """SIGTERM or SIGHUP turned into an exception by :func:`install_sigterm_handler`.
 
@@ -445,11 +450,16 @@ class _BlockChunk:
     def count(self) -> int:
         return self._records.count + len(self._data)
 
+    #: Where schema and channel records go: the file's data section outside chunks (the
+    #: Writer's own record builder, set by LogWriter), so that a damaged chunk cannot take the
+    #: channel definitions of a log without a summary with it (docs/decisions/0308).
+    outside = None
+
     def add_schema(self, schema: Schema) -> None:
-        schema.write(self._records)
+        schema.write(self._records if self.outside is None else self.outside)
 
     def add_channel(self, channel: Channel) -> None:
-        channel.write(self._records)
+        channel.write(self._records if self.outside is None else self.outside)
 
     def add_message(self, message: Message) -> None:  # pragma: no cover - guarded
         raise RuntimeError("LogWriter writes messages a chunk at a time (LogWriter.write)")
@@ -555,19 +565,52 @@ class LogWriter:
         self.path = os.fspath(path)
         self._pending_signal = None
         self._signalled = False
-        self._critical = False
+        # Signals are held from before the file exists until the end of the caller's first
+        # block (its header, inside the caller's try/close): an interrupt while the file is
+        # created can neither leave a file that is not a log nor lose the writer on its way
+        # to the caller (docs/decisions/0306-interrupts-while-a-log-is-created.md).
+        self._critical = self._starting = True
         self._abandoned = False
         self._closed = False
-        self._output = _Output(self.path)
+        self._output = self._sink = None
+        self._previous_handlers = {}
         try:
+            if threading.current_thread() is threading.main_thread():
+                for sig in _SIGNALS:  # (a signal the process ignores stays ignored: nohup, `cmd &`)
+                    if signal.getsignal(sig) != signal.SIG_IGN:
+                        self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
+            self._output = _Output(self.path)
             self._sink = _Sink(self._output.file, lambda: self._signalled)
             self._sink.name = self._output.partial
+            self._create(compression, comp, chunk_size, flush_every_s, profile)
         except BaseException:
-            self._output.release()
+            self._discard()
             raise
+
+    def _discard(self) -> None:
+        """Creation failed: no file is left (what was written is a header at most), the lock
+        released, the handlers put back. A held signal is dropped: the exception goes on."""
+        self._closed = True
+        try:
+            if self._sink is not None:
+                with contextlib.suppress(Exception, _Stalled):
+                    self._sink._buf = bytearray()
+                    self._sink.close()
+            if self._output is not None:
+                with contextlib.suppress(OSError):
+                    self._output.file.close()
+                with contextlib.suppress(OSError):
+                    os.unlink(self._output.partial)
+                self._output.release()
+        finally:
+            self._restore_handlers()
+            self._pending_signal = None
+
+    def _create(self, compression, comp, chunk_size, flush_every_s, profile) -> None:
         self._writer = Writer(self._sink, chunk_size=2**62, compression=comp[compression])
         self._chunk = _BlockChunk()
         self._writer._Writer__chunk_builder = self._chunk  # see the module docstring
+        self._chunk.outside = self._writer._Writer__record_builder
         self._stats = self._writer._Writer__statistics
         self._writer.start(profile=profile, library=_LIBRARY)
         self._sink.flush()
@@ -584,10 +627,6 @@ class LogWriter:
         self.messages_written = 0
         self.metadata: dict[str, dict[str, str]] = {}  # the metadata records written, by name
         self._taps: list[tuple[Any, set[str] | None]] = []
-        self._previous_handlers = {}
-        if threading.current_thread() is threading.main_thread():
-            for sig in _SIGNALS:
-                self._previous_handlers[sig] = signal.signal(sig, self._on_signal)
 
     # ---------------------------------------------------------------- signals
     def _on_signal(self, signum, frame) -> None:
@@ -603,9 +642,10 @@ class LogWriter:
         """SIGINT / SIGTERM / SIGHUP wait until the block's end; then their handler runs unless
         ``deliver`` is False (dropped). A writer stalled after a signal abandons the log.
         Nested blocks are part of the outermost one."""
-        if self._critical:
+        if self._critical and not self._starting:
             yield
             return
+        self._starting = False  # (the first block: it ends the hold of the creation)
         self._critical = True
         try:
             yield
@@ -616,6 +656,8 @@ class LogWriter:
         signum, self._pending_signal = self._pending_signal, None
         if signum is not None and deliver:
             _call_previous(self._previous_handlers.get(signum), signum, None)
+        elif signum is not None:
+            DROPPED_SIGNALS.append(signum)
 
     def _restore_handlers(self) -> None:
         for sig, handler in self._previous_handlers.items():
@@ -632,7 +674,13 @@ class LogWriter:
     # ---------------------------------------------------------------- records outside chunks
     def _check_open(self) -> None:
         if self._closed:
-            raise ValueError(f"{self.path}: LogWriter is closed")
+            self._closed_error()
+
+    def _closed_error(self):
+        if self._abandoned:  # (the disk stalled after a signal whose handler did not end the run)
+            raise LogAbandoned(f"{self._output.partial}: the disk stopped accepting writes; the log could not "
+                               f"be completed (what reached the disk is in this file; {self.path} is unchanged)")
+        raise ValueError(f"{self.path}: LogWriter is closed")
 
     def add_metadata(self, name: str, data: dict[str, str]) -> None:
         """A metadata record ``name`` (string keys and values), written to the file at once."""
@@ -778,7 +826,7 @@ class LogWriter:
     def _before(self, t_ns: int) -> None:
         """The checks of a message at ``t_ns``; closes the chunk at a flush time."""
         if self._closed:
-            raise ValueError(f"{self.path}: LogWriter is closed")
+            self._closed_error()
         if t_ns < self._t_last_ns:
             raise ValueError(f"t_ns must be >= 0 and non-decreasing: {t_ns} after {self._t_last_ns}")
         if t_ns >= self._next_flush_ns or self._pending_bytes > self._chunk_size:
@@ -914,7 +962,7 @@ class LogWriter:
         if self._previous_handlers:  # (main thread) the handlers may have changed since __init__
             for sig in _SIGNALS:     # (a caller's context ended): hold the signals here again,
                 current = signal.getsignal(sig)  # and put back what is current afterwards
-                if current != self._on_signal:
+                if current not in (self._on_signal, signal.SIG_IGN):
                     self._previous_handlers[sig] = current
                     signal.signal(sig, self._on_signal)
         try:
@@ -980,14 +1028,30 @@ class Columns:
         return True
 
     def __getitem__(self, key: str) -> np.ndarray:
+        """The field's values (numbers, booleans or text of every message); a field that is
+        not there, or mixed values, a :class:`LogFieldError` naming the message and the value."""
         v = self.cols.get(key)
-        if v is not None:
-            return v
-        head, _, idx = key.rpartition(".")
-        a = self.cols.get(head)
-        if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
-            return a[:, int(idx)]
-        raise KeyError(f"{self.topic}: no field {key!r}")
+        if v is None:
+            head, _, idx = key.rpartition(".")
+            a = self.cols.get(head)
+            if a is not None and idx.isdigit() and a.ndim == 2 and int(idx) < a.shape[1]:
+                v = a[:, int(idx)]
+        if v is None:
+            t = f"{self.t_ns[0] / 1e9:.9g}" if len(self.t_ns) else "?"
+            raise LogFieldError(f"channel {self.topic} message at t={t} s: field {key!r} expected a number, "
+                                f"got nothing (its fields: {', '.join(list(self.cols)[:8]) or 'none'})")
+        if v.dtype.kind == "O":  # (mixed: numbers and text, lists of several lengths)
+            self._not_numbers(key, v)
+        return v
+
+    def _not_numbers(self, key: str, v: np.ndarray):
+        for i, x in enumerate(v.reshape(len(v), -1) if v.ndim > 1 else v):
+            values = x.tolist() if isinstance(x, np.ndarray) else [x]
+            if not all(type(e) in (int, float, bool) or e is None for e in values):
+                got = next(e for e in values if not (type(e) in (int, float, bool) or e is None))
+                raise LogFieldError(f"channel {self.topic} message at t={self.t_ns[i] / 1e9:.9g} s: field {key!r} "
+                                    f"expected a number, got {type(got).__name__} {repr(got)[:40]}")
+        raise LogFieldError(f"channel {self.topic}: field {key!r} expected numbers of one shape, got {v.dtype}")
 
     def names(self, prefix: str) -> list[str]:
         """The fields directly under dict field ``prefix`` (``names("u")``: the actuators)."""
@@ -1151,6 +1215,9 @@ def _read_varint(data, pos: int) -> tuple[int, int]:
         shift += 7
 
 
+_PB_TYPE = {1: "double", 2: "float", 3: "int64", 5: "int32", 8: "bool", 9: "string", 11: "message", 12: "bytes"}
+
+
 class _Decoder:
     """Decodes the protobuf messages tsrsim writes (doubles, packed doubles, nested messages)
     from the channel's FileDescriptorSet; learns the fixed layout from the first message."""
@@ -1201,7 +1268,8 @@ class _Decoder:
             fd = fields.get(tag >> 3)
             wire = tag & 7
             if fd is None:
-                raise LogError(f"protobuf field number {tag >> 3} not in the schema")
+                raise LogError(f"field number {tag >> 3} expected one of the schema's "
+                               f"({', '.join(str(n) for n in sorted(fields))}), got {tag >> 3}")
             path = prefix + (fd.name,)
             if wire == 1 and fd.type == F.TYPE_DOUBLE:
                 out[fd.name] = struct.unpack_from("<d", data, pos)[0]
@@ -1217,10 +1285,10 @@ class _Decoder:
                     if runs is not None:
                         runs[path] = (pos, -(n // 8))  # negative: an array
                 else:
-                    raise LogError(f"protobuf field {fd.name!r}: type {fd.type} is not supported")
+                    raise LogError(f"field {fd.name!r}: protobuf type {_PB_TYPE.get(fd.type, fd.type)} is not supported")
                 pos += n
             else:
-                raise LogError(f"protobuf field {fd.name!r}: wire type {wire} is not supported")
+                raise LogError(f"field {fd.name!r} expected {_PB_TYPE.get(fd.type, fd.type)}, got protobuf wire type {wire}")
         if len(out) < len(desc.field):  # proto3: a field left out has its default value
             out = {fd.name: out[fd.name] if fd.name in out else self._default(fd) for fd in desc.field}
         return out
@@ -1233,6 +1301,44 @@ class _Decoder:
         if fd.type == F.TYPE_MESSAGE:
             return self._walk(b"", 0, 0, self._types[fd.type_name], (), None)
         return 0.0
+
+
+_JSON_TYPES = {"number": (int, float), "integer": (int,), "string": (str,), "boolean": (bool,),
+               "array": (list,), "object": (dict,), "null": (type(None),)}
+
+
+def _json_problem(value, schema: dict, where: str) -> str | None:
+    """What in ``value`` breaks ``schema`` (its ``type``, an object's ``required`` fields and
+    ``properties``, an array's ``items``), or None. Other keywords are not checked."""
+    kind = schema.get("type")
+    if kind is not None:
+        kinds = kind if isinstance(kind, list) else [kind]
+        ok = False
+        for k in kinds:
+            types = _JSON_TYPES.get(k)
+            if types is None or (isinstance(value, types) and not (k in ("number", "integer") and type(value) is bool)):
+                ok = True
+                break
+        if not ok:
+            got = "null" if value is None else type(value).__name__
+            return f"field {where or '(message)'!r} expected {' or '.join(map(str, kinds))}, got {got} {repr(value)[:40]}"
+    if isinstance(value, dict):
+        for name in schema.get("required", ()):
+            if name not in value:
+                return f"field {where + name!r} expected (required), got nothing"
+        props = schema.get("properties")
+        if isinstance(props, dict):
+            for name, sub in props.items():
+                if name in value and isinstance(sub, dict):
+                    problem = _json_problem(value[name], sub, f"{where}{name}.")
+                    if problem:
+                        return problem.replace(f"'{where}{name}.'", f"'{where}{name}'")
+    elif isinstance(value, list) and isinstance(schema.get("items"), dict):
+        for i, item in enumerate(value[:10_000]):
+            problem = _json_problem(item, schema["items"], f"{where.rstrip('.')}.{i}.")
+            if problem:
+                return problem.replace(f".{i}.'", f".{i}'")
+    return None
 
 
 class _Topic:
@@ -1542,13 +1648,32 @@ class LogReader:
         return dec
 
     def _decode(self, channel: Channel, message: Message) -> dict:
+        """The message as a dict, checked against its channel's schema as it is decoded
+        (protobuf: the FileDescriptorSet's field numbers, wire types and types; JSON: the JSON
+        schema's required fields and types, :func:`_json_problem`)."""
         try:
             if channel.message_encoding == "json":
-                return orjson.loads(message.data)
+                msg = orjson.loads(message.data)
+                problem = _json_problem(msg, self._json_schema(channel), "")
+                if problem:
+                    raise LogFieldError(problem)
+                return msg
             return self._decoder(channel).decode(message.data)
-        except (orjson.JSONDecodeError, struct.error, IndexError, ValueError) as exc:
-            raise LogError(f"{self.path}: message on {channel.topic!r} at log time {message.log_time} "
-                           f"cannot be decoded: {exc}") from None
+        except (orjson.JSONDecodeError, struct.error, IndexError, ValueError, LogError) as exc:
+            raise LogFieldError(f"{self.path}: channel {channel.topic} message at t="
+                                f"{(message.log_time - RUN_EPOCH_NS) / 1e9:.9g} s: {exc}") from None
+
+    def _json_schema(self, channel: Channel) -> dict:
+        cache = self.__dict__.setdefault("_json_schemas", {})
+        schema = cache.get(channel.schema_id)
+        if schema is None:
+            record = self._schemas.get(channel.schema_id)
+            try:
+                schema = orjson.loads(record.data) if record is not None and record.data else {}
+            except orjson.JSONDecodeError:
+                raise LogError(f"{self.path}: channel {channel.topic}: its JSON schema is not JSON") from None
+            cache[channel.schema_id] = schema = schema if isinstance(schema, dict) else {}
+        return schema
 
     def iter_messages(self, topics: str | Iterable[str] | None = None) -> Iterator[tuple[int, dict]]:
         """``(t_ns, message)`` of one topic (a str), in time order, streamed; with several
