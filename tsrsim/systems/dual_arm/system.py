@@ -319,17 +319,26 @@ class DualArmSystem(SystemBase):
         m, d = self.model, self.data
         if self._forwarded:
             self._forwarded = False
-            w = d.warning
-            bad = w[3].number + w[4].number  # mjWARN_BADQPOS, mjWARN_BADQVEL
+            pos, vel = self._bad_counts or self._count_views()
+            bad = pos.number + vel.number
             mujoco.mj_checkPos(m, d)
             mujoco.mj_checkVel(m, d)
-            if w[3].number + w[4].number != bad:  # the data were reset
+            if pos.number + vel.number != bad:  # the data were reset
                 mujoco.mj_forward(m, d)
             mujoco.mj_checkAcc(m, d)
             self._INTEGRATE[int(m.opt.integrator)](m, d)
             n -= 1
         if n > 0:
             mujoco.mj_step(m, d, n)
+
+    _bad_counts = None
+
+    def _count_views(self):
+        """The warning counters mjWARN_BADQPOS, mjWARN_BADQVEL of this system's MjData: live
+        views, made once (``data.warning`` builds every counter's wrapper at each access)."""
+        w = self.data.warning
+        self._bad_counts = (w[int(mujoco.mjtWarning.mjWARN_BADQPOS)], w[int(mujoco.mjtWarning.mjWARN_BADQVEL)])
+        return self._bad_counts
 
     def needs_forward(self, controller) -> bool:
         """Whether the loop must run a forward pass after the physics steps for this system to
