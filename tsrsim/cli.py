@@ -413,14 +413,19 @@ def main(argv=None) -> int:
 def _main(argv) -> int:
     command = None
     try:
-        os.environ.setdefault("MUJOCO_GL", "egl")  # headless; dm_control warns without it
         import warnings
 
         warnings.showwarning = _one_line_warning
-        argv = sys.argv[1:] if argv is None else list(argv)
+        own, argv = argv is None, sys.argv[1:] if argv is None else list(argv)
         command = _command_of(argv)
+        # MuJoCo picks its OpenGL backend at import: none for a command of this process that never renders,
+        # else headless EGL (docs/decisions/0281-opengl-backend.md)
+        no_gl = own and "MUJOCO_GL" not in os.environ and command in COMMANDS and command != "render"
+        os.environ.setdefault("MUJOCO_GL", "disable" if no_gl else "egl")
         parser = build_parser(command if command in COMMANDS else "")
         args = parser.parse_args(argv)
+        if no_gl and getattr(args, "video", None):  # run --video (its parser imports no mujoco)
+            os.environ["MUJOCO_GL"] = "egl"
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
         print(f"tsrsim: {exc}", file=sys.stderr)
