@@ -138,12 +138,13 @@ class BodyFrames:
         self.model, self.data = model, data
         self.ids = np.arange(1, model.nbody)
         self.names = [_name(model, mujoco.mjtObj.mjOBJ_BODY, int(i), "body") for i in self.ids]
+        # every body but the world: views of MjData's arrays, made once (each attribute access
+        # of MjData builds a new array object)
+        self._xpos, self._xquat = data.xpos[1:], data.xquat[1:]
 
     def transforms(self) -> list[tuple]:
-        d = self.data
-        pos = d.xpos[self.ids].tolist()
-        quat = d.xquat[self.ids].tolist()
-        return [("world", n, p, q) for n, p, q in zip(self.names, pos, quat)]
+        """``(parent, child, position, quaternion w x y z)`` of every body but the world."""
+        return list(zip(["world"] * len(self.names), self.names, self._xpos.tolist(), self._xquat.tolist()))
 
     def frame_of(self, body_id: int) -> str:
         """The Foxglove frame a body's geoms are drawn in."""
