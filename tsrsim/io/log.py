@@ -44,7 +44,6 @@ import threading
 import time
 from typing import Any, Iterable, Iterator
 
-import numba
 import numpy as np
 import orjson
 from mcap.exceptions import McapError
@@ -167,9 +166,6 @@ class _Layout:
             self.cols.append((path, c, n, scalar))
             c += n
         self.record_len = _HEAD.size + len(self.payload)
-        # Byte position in the record of each number (row order), for _pack.
-        self.num_pos = np.concatenate([_HEAD.size + off + 8 * np.arange(n) for off, n, _, _ in self.runs]
-                                      or [np.zeros(0, dtype=np.int64)]).astype(np.int64)
 
     def record_template(self, channel_id: int) -> np.ndarray:
         """The record of this channel with every number zero (uint8)."""
@@ -222,31 +218,6 @@ class _Layout:
                 out[c] = v
             else:
                 out[c:c + n] = v
-
-
-@numba.njit(cache=True)
-def _pack(bits, t_ns, epoch, template, num_pos, seq_pos, seq0, time_pos, out):
-    """MCAP Message records of ``n`` steps of a group of protobuf channels into ``out`` (n, R):
-    per row the group's record ``template`` (R bytes) with, little-endian, the log and publish
-    times ``epoch + t_ns`` at ``time_pos``, each record's sequence number ``seq0[j] + row`` at
-    ``seq_pos[j]``, and the numbers (``bits``: the rows' float64 bit patterns) at ``num_pos``."""
-    n, w = bits.shape
-    for r in range(n):
-        o = out[r]
-        o[:] = template
-        lt = epoch + t_ns[r]
-        for p in time_pos:
-            for b in range(8):
-                o[p + b] = (lt >> (8 * b)) & 0xFF
-        for j in range(seq_pos.size):
-            sq = (seq0[j] + r) & 0xFFFFFFFF
-            for b in range(4):
-                o[seq_pos[j] + b] = (sq >> (8 * b)) & 0xFF
-        for c in range(w):
-            v = bits[r, c]
-            p = num_pos[c]
-            for b in range(8):
-                o[p + b] = (v >> np.uint64(8 * b)) & np.uint64(0xFF)
 
 
 # --------------------------------------------------------------------------- writer
@@ -503,25 +474,41 @@ class _Group:
     def __init__(self, channels: list):
         self.channels = channels
         width = sum(ch.layout.n for ch in channels)
-        self.rows = np.empty((_ROWS, width))
+        self.rows = np.empty((_ROWS, width), dtype="<f8")
         self.t_ns = np.empty(_ROWS, dtype=np.int64)
         self.k = 0
         self.template = np.concatenate([ch.template for ch in channels])
-        starts = np.cumsum([0] + [ch.layout.record_len for ch in channels])[:-1]
-        self.num_pos = np.concatenate([s0 + ch.layout.num_pos for s0, ch in zip(starts, channels)])
-        self.seq_pos = (starts + 11).astype(np.int64)
-        self.time_pos = np.concatenate([starts + 15, starts + 23]).astype(np.int64)
+        starts = [int(x) for x in np.cumsum([0] + [ch.layout.record_len for ch in channels])[:-1]]
+        # A row's numbers and their places in the records, as two structured dtypes of the same
+        # fields (one per number): one assignment copies them all.
+        offsets = [s0 + _HEAD.size + off + 8 * i for s0, ch in zip(starts, channels)
+                   for off, count, _, _ in ch.layout.runs for i in range(count)]
+        names = [f"n{i}" for i in range(width)]
+        self._in_records = np.dtype({"names": names, "formats": ["<f8"] * width, "offsets": offsets,
+                                     "itemsize": self.template.size})
+        self._in_row = np.dtype({"names": names, "formats": ["<f8"] * width, "offsets": [8 * i for i in range(width)],
+                                 "itemsize": 8 * width})
+        self.seq_pos = [s0 + 11 for s0 in starts]  # each record's sequence number (u32)
+        self.time_pos = [p for s0 in starts for p in (s0 + 15, s0 + 23)]  # log and publish times (u64)
         self.lengths = np.array([ch.layout.record_len for ch in channels], dtype=np.int64)
         self.ids = np.array([ch.id for ch in channels], dtype=np.int64)
         self.row_bytes = int(self.lengths.sum())
 
     def records(self) -> bytes:
+        """The MCAP Message records of the group's pending rows, step after step: per row the
+        group's record template with, little-endian, the log and publish times
+        ``RUN_EPOCH_NS + t_ns``, each record's sequence number and the row's numbers."""
         n = self.k
         out = np.empty((n, self.template.size), dtype=np.uint8)
-        seq0 = np.array([ch.seq for ch in self.channels], dtype=np.int64)
-        _pack(self.rows[:n].view(np.uint64), self.t_ns[:n], RUN_EPOCH_NS, self.template, self.num_pos,
-              self.seq_pos, seq0, self.time_pos, out)
-        for ch in self.channels:
+        out[:] = self.template
+        if self.rows.shape[1]:
+            out.view(self._in_records)[:, 0] = self.rows[:n].view(self._in_row)[:, 0]
+        times = (RUN_EPOCH_NS + self.t_ns[:n]).astype("<u8").view(np.uint8).reshape(n, 8)
+        for p in self.time_pos:
+            out[:, p:p + 8] = times
+        steps = np.arange(n, dtype=np.int64)
+        for p, ch in zip(self.seq_pos, self.channels):
+            out[:, p:p + 4] = ((ch.seq + steps) & 0xFFFFFFFF).astype("<u4").view(np.uint8).reshape(n, 4)
             ch.seq += n
         return out.tobytes()
 
