@@ -284,36 +284,43 @@ class TSRSystem(SystemBase):
             "t": 0.0, "T": 0.0, "F_O": [0.0] * 2, "tau_z": 0.0, "finger_ctrl": dict.fromkeys(tm.SERVO_NAMES, 0.0)})
         self._ch_contact = log.channel("/tsr/contact", "tsrsim.Contact", schemas.contact_schema(PLACE_NAMES))
         self._ch_capture = log.channel("/tsr/capture", "tsrsim.Capture", schemas.CAPTURE_SCHEMA)
+        # Each numeric message as one preallocated row in its template's order (write_row).
+        nf = len(tm.FINGER_JOINTS)
+        self._state_row = np.zeros(1 + 6 + nf + m.nq + m.nv)
+        self._target_row = np.zeros(15)
+        self._cmd_row = np.zeros(5 + len(tm.SERVO_NAMES))
 
     def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
         m, d = self.model, self.data
         t = t_ns * 1e-9
         # The loop logs the state it last measured: reuse those coordinates.
         c = self._coords if self._coords is not None else tm.tether_coordinates(m, d)
-        log.write(self._ch_state, t_ns, {
-            "t": t,
-            "xi": {"l": c.l, "alpha": c.alpha, "psi": c.psi},
-            "xid": {"l": c.ldot, "alpha": c.alphadot, "psi": c.psidot},
-            "gamma": dict(zip(tm.FINGER_JOINTS, d.qpos[self._finger_qadr].tolist())),
-            "q": d.qpos.tolist(),  # the full MuJoCo state (replay --verify compares it)
-            "qd": d.qvel.tolist(),
-        })
-        tid = self._target_id
-        quat = d.xquat[tid]
-        log.write(self._ch_target, t_ns, {
-            "t": t,
-            "r_O": d.xipos[tid].tolist(),
-            "v_O": d.cvel[tid][3:].tolist(),
-            "sigma": _mrp(quat).tolist(),
-            "psi_t": self._psi_t_unwrapped,
-            "omega_z": float(d.cvel[tid][2]),
-            "handle_O": d.site_xpos[self._handle_site].tolist(),
-        })
-        log.write(self._ch_cmd, t_ns, {
-            "t": t, "T": float(command[0]), "F_O": [float(command[1]), float(command[2])],
-            "tau_z": float(command[3]),
-            "finger_ctrl": dict(zip(tm.SERVO_NAMES, d.ctrl[self._servos].tolist())),
-        })
+        # /tsr/state: t, xi (l, alpha, psi), xid (their rates), gamma (finger joints), then the
+        # full MuJoCo state q, qd (replay --verify compares it)
+        row, nf, nq = self._state_row, len(self._finger_qadr), m.nq
+        row[0] = t
+        row[1:7] = c
+        row[7:7 + nf] = d.qpos[self._finger_qadr]
+        row[7 + nf:7 + nf + nq] = d.qpos
+        row[7 + nf + nq:] = d.qvel
+        log.write_row(self._ch_state, t_ns, row)
+        # /tsr/target: t, r_O, v_O, sigma (MRP), psi_t, omega_z, handle_O
+        tid, row = self._target_id, self._target_row
+        cvel = d.cvel[tid]
+        row[0] = t
+        row[1:4] = d.xipos[tid]
+        row[4:7] = cvel[3:]
+        row[7:10] = _mrp(d.xquat[tid])
+        row[10] = self._psi_t_unwrapped
+        row[11] = cvel[2]
+        row[12:15] = d.site_xpos[self._handle_site]
+        log.write_row(self._ch_target, t_ns, row)
+        # /tsr/command: t, T, F_O (2), tau_z, finger_ctrl (the servos' commands)
+        row = self._cmd_row
+        row[0] = t
+        row[1:5] = command[:4]
+        row[5:] = d.ctrl[self._servos]
+        log.write_row(self._ch_cmd, t_ns, row)
         closed, _, inside = self._cage_geometry()
         if closed:  # follow the cage (only then does the outcome need the relative motion)
             if self._closed_since is None:
