@@ -94,12 +94,13 @@ def _yaw(R) -> float:
     return math.atan2(R[3], R[0])
 
 
-def _mrp(quat) -> np.ndarray:
+def _mrp(quat) -> tuple[float, float, float]:
     """Modified Rodrigues parameters of a unit quaternion (w, x, y, z), |sigma| <= 1."""
-    w, x, y, z = quat
+    w, x, y, z = quat.tolist()
     if w < 0:
         w, x, y, z = -w, -x, -y, -z
-    return np.array([x, y, z]) / (1.0 + w)
+    s = 1.0 + w
+    return x / s, y / s, z / s
 
 
 class TSRSystem(SystemBase):
@@ -321,8 +322,8 @@ class TSRSystem(SystemBase):
         row[1:5] = command[:4]
         row[5:] = d.ctrl[self._servos]
         log.write_row(self._ch_cmd, t_ns, row)
-        closed, _, inside = self._cage_geometry()
-        if closed:  # follow the cage (only then does the outcome need the relative motion)
+        if self._fingers_closed():  # follow the cage (only then does the outcome need the relative motion)
+            _, _, inside = self._cage_geometry()
             if self._closed_since is None:
                 self._closed_since = t
             self._escaped |= not inside
@@ -348,11 +349,14 @@ class TSRSystem(SystemBase):
         """(fingers at their closed limit (within 2 deg), handle axis minus capture centre in
         gripper axes (3,), that offset within the cage: 2 handle radii in the gripper plane)."""
         d = self.data
-        g1 = d.qpos[self._finger_qadr[0]]
-        closed = abs(g1 - self.gripper.gamma_closed_rad) < math.radians(2.0)
         R = d.xmat[self._gripper_id].reshape(3, 3)
         rel = R.T @ (d.site_xpos[self._handle_site] - d.site_xpos[self._capture_site])
-        return bool(closed), rel, math.hypot(rel[0], rel[1]) < 2 * 0.05
+        return self._fingers_closed(), rel, math.hypot(rel[0], rel[1]) < 2 * 0.05
+
+    def _fingers_closed(self) -> bool:
+        """The fingers at their closed limit (within 2 deg)."""
+        g1 = self.data.qpos[self._finger_qadr[0]]
+        return bool(abs(g1 - self.gripper.gamma_closed_rad) < math.radians(2.0))
 
     def capture_outcome(self) -> dict:
         """The run's outcome at the current state (the end of a run), from the log's view of it.
