@@ -6,7 +6,9 @@ Each command runs ``--runs`` times after one warm-up (not counted), in a fresh i
 printed: wall and CPU seconds (user + sys of the finished child, from ``resource``), min and
 median. "cold" runs get an empty numba cache each (``NUMBA_CACHE_DIR`` set to a new
 directory: what a first run after a fresh install sees); "warm" ones share the cache the
-first run filled. Targets: ``tsrsim --version`` <= 0.5 s; a warm ``tsrsim run detumble
+first run filled. "import mujoco" runs with the caller's MUJOCO_GL (unset: GLFW is probed);
+the row after it with MUJOCO_GL=disable, which ``tsrsim run`` sets (docs/decisions/0281).
+Targets: ``tsrsim --version`` <= 0.5 s; a warm ``tsrsim run detumble
 --duration 0.1`` <= 1.0 s; its cold run <= 2 s more than a warm one. On a shared machine
 the wall figures carry the others' load: compare the CPU column, and against the bare
 interpreter of the first row. The last lines print each target beside its measured figure.
@@ -29,7 +31,9 @@ _FIRST_KERNEL = ("import numpy as np; from tsrsim.core import _external_kernels 
                  "i = np.zeros(0, dtype=np.int64); k._project_wrenches(i, i, i, z, z, z, z, z, np.zeros(0))")
 
 
-def _once(cmd: list[str], env: dict, cwd: str) -> tuple[float, float]:
+def _once(cmd, env: dict, cwd: str) -> tuple[float, float]:
+    if isinstance(cmd, tuple):  # (extra environment, command)
+        env, cmd = {**env, **cmd[0]}, cmd[1]
     before = resource.getrusage(resource.RUSAGE_CHILDREN)
     t0 = time.perf_counter()
     subprocess.run(cmd, env=env, cwd=cwd, check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
@@ -67,6 +71,8 @@ def main() -> None:
             ("tsrsim --version", tsrsim + ["--version"], False),
             ("tsrsim --help", tsrsim + ["--help"], False),
             ("import mujoco", [PY, "-c", "import mujoco"], False),
+            ("import mujoco, MUJOCO_GL=disable (tsrsim run)", ({"MUJOCO_GL": "disable"}, [PY, "-c", "import mujoco"]),
+             False),
             ("import numba", [PY, "-c", "import numba"], False),
             ("numba's first use: one cached kernel", [PY, "-c", _FIRST_KERNEL], False),
             ("... and then the orbital passive callback", [PY, "-c", _FIRST_KERNEL + "; k.passive_callback()"],
@@ -77,9 +83,10 @@ def main() -> None:
              False),
             ("tsrsim run vbar_capture --duration 0.1", tsrsim + ["run", "vbar_capture", "--duration", "0.1",
                                                                   "--out", log], False),
+            ("tsrsim summary of that log", tsrsim + ["summary", log], False),
         ]
         if not args.skip_cold:
-            rows += [(name, cmd, True) for name, cmd, _ in rows[6:]]
+            rows += [(name, cmd, True) for name, cmd, _ in rows[7:-1]]
         version, detumble = "tsrsim --version", "tsrsim run detumble --duration 0.1"
         print(f"{'command':<46} {'cache':<5} {'wall min':>9} {'wall med':>9} {'cpu min':>8} {'cpu med':>8}")
         medians = {}
@@ -89,7 +96,7 @@ def main() -> None:
             print(f"{name:<46} {'cold' if cold else 'warm':<5} {min(walls):9.3f} {statistics.median(walls):9.3f} "
                   f"{min(cpus):8.3f} {statistics.median(cpus):8.3f}")
         if not args.skip_cold:
-            for name, _, _ in rows[6:]:
+            for name, _, _ in rows[7:-1]:
                 print(f"first run after install, cpu median, cold - warm: {name}: "
                       f"{medians[(name, True)] - medians[(name, False)]:+.3f} s")
         print(f"load average at the end: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
