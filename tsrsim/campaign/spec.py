@@ -270,12 +270,12 @@ def load_campaign(name_or_path: str | Path, *, samples: int | None = None) -> Ca
 
 
 def _get(data: dict, key: str):
-    node = data
-    for part in key.split("."):
-        if not isinstance(node, dict) or part not in node:
-            return None
-        node = node[part]
-    return node
+    from tsrsim.scenario.loader import get_key, split_key
+
+    try:
+        return get_key(data, split_key(key))
+    except ScenarioError:
+        return None
 
 
 def _check(camp: Campaign) -> None:

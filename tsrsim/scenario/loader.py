@@ -232,14 +232,54 @@ def scenario_files(name_or_path: str | Path) -> list[Path]:
     return files
 
 
-def parse_override(text: str) -> tuple[list[str], Any]:
-    """'a.b.c=value' -> (['a','b','c'], YAML-parsed value)."""
+_KEY_PART = re.compile(r"^([^\[\]]+)((?:\[[0-9]+\])*)$")
+_KEY_INDEX = re.compile(r"\[([0-9]+)\]")
+_KEY_EXPECTED = ("expected a dotted key path like orbit.enabled (one element of a list: "
+                 "name[i], e.g. tsr.target.inertia_kg_m2[2])")
+
+
+def split_key(key: str, source: str = "--set") -> list:
+    """A dotted key path as its steps: mapping keys (str) and list indices (int), e.g.
+    ``'tsr.target.inertia_kg_m2[2]'`` -> ``['tsr', 'target', 'inertia_kg_m2', 2]``."""
+    steps: list = []
+    for part in str(key).strip().split("."):
+        m = _KEY_PART.match(part.strip()) if part.strip() == part else None
+        if m is None:
+            raise ScenarioError(source, str(key), _KEY_EXPECTED)
+        steps.append(m.group(1))
+        steps.extend(int(i) for i in _KEY_INDEX.findall(m.group(2)))
+    return steps
+
+
+def key_text(steps) -> str:
+    """The dotted key path of ``steps`` (the inverse of :func:`split_key`)."""
+    out = ""
+    for s in steps:
+        out += f"[{s}]" if isinstance(s, int) else (f".{s}" if out else s)
+    return out
+
+
+def get_key(data, steps, missing=None):
+    """The value at ``steps`` (from :func:`split_key`) in plain data, or ``missing``."""
+    node = data
+    for s in steps:
+        if isinstance(s, int):
+            if not isinstance(node, (list, tuple)) or s >= len(node):
+                return missing
+            node = node[s]
+        else:
+            if not isinstance(node, dict) or s not in node:
+                return missing
+            node = node[s]
+    return node
+
+
+def parse_override(text: str) -> tuple[list, Any]:
+    """'a.b.c=value' -> (['a','b','c'], YAML-parsed value); 'a.b[2]=value' -> (['a','b',2], value)."""
     if "=" not in text:
         raise ScenarioError("--set", text, "expected key.path=value")
     key, raw = text.split("=", 1)
-    parts = key.strip().split(".")
-    if not all(parts):
-        raise ScenarioError("--set", key, "expected a dotted key path like orbit.enabled")
+    parts = split_key(key, "--set")
     try:
         value = load_yaml(raw) if raw.strip() else None
     except DuplicateKeyError as exc:
@@ -251,28 +291,46 @@ def parse_override(text: str) -> tuple[list[str], Any]:
     return parts, value
 
 
-def apply_overrides(data: dict, overrides) -> dict:
+def apply_overrides(data: dict, overrides, defaults=None) -> dict:
     """``data`` with ``overrides`` applied in order: ``"key.path=value"`` strings (the value
-    parsed as YAML), or a mapping of dotted key paths to Python values."""
+    parsed as YAML), or a mapping of dotted key paths to Python values. A step ``name[i]``
+    sets element ``i`` of a list (``tsr.target.inertia_kg_m2[2]``); ``defaults(data)``, if
+    given, returns the validated data with every default, for a list the file does not give."""
     out = copy.deepcopy(data)
     if isinstance(overrides, Mapping):
-        items = []
-        for key, value in overrides.items():
-            parts = str(key).strip().split(".")
-            if not all(parts):
-                raise ScenarioError("overrides", str(key), "expected a dotted key path like orbit.enabled")
-            items.append((parts, copy.deepcopy(value)))
+        source = "overrides"
+        items = [(split_key(key, source), copy.deepcopy(value)) for key, value in overrides.items()]
     else:
+        source = "--set"
         items = [parse_override(text) for text in overrides]
     for parts, value in items:
         node = out
-        for p in parts[:-1]:
-            nxt = node.get(p)
-            if nxt is None:
-                nxt = node[p] = {}
-            if not isinstance(nxt, dict):
-                raise ScenarioError("--set", ".".join(parts), f"'{p}' is not a mapping")
-            node = nxt
+        for i, p in enumerate(parts[:-1]):
+            nxt = parts[i + 1]
+            if isinstance(p, int):
+                child = node[p]
+            else:
+                child = node.get(p)
+                if child is None and isinstance(nxt, int) and defaults is not None:
+                    # one element of a list the file does not give: the list starts as its default
+                    child = get_key(defaults(out), parts[:i + 1])
+                    if isinstance(child, (list, tuple)):
+                        node[p] = child = list(child)
+                if child is None:
+                    child = node[p] = {} if not isinstance(nxt, int) else None
+            where = key_text(parts[:i + 1])
+            if isinstance(nxt, int):
+                if isinstance(child, tuple):
+                    node[p] = child = list(child)
+                if not isinstance(child, list):
+                    raise ScenarioError(source, key_text(parts), f"'{where}' is not a list "
+                                                                 f"(got {excerpt(child)}); [{nxt}] indexes a list")
+                if nxt >= len(child):
+                    raise ScenarioError(source, key_text(parts), f"index {nxt} out of range: '{where}' has "
+                                                                 f"{len(child)} elements (0 to {len(child) - 1})")
+            elif not isinstance(child, dict):
+                raise ScenarioError(source, key_text(parts), f"'{where}' is not a mapping")
+            node = child
         node[parts[-1]] = value
     return out
 
@@ -320,7 +378,8 @@ OPTION_ORDER = (
     "controller.params (another law's parameters) are dropped;\n"
     "3. --duration S: sets duration_s;\n"
     "4. every --set KEY=VALUE, in the order given (a later one wins over an earlier one and over "
-    "steps 1-3; --set never drops anything else)."
+    "steps 1-3; --set never drops anything else); KEY[i] sets element i of a list "
+    "(--set tsr.target.inertia_kg_m2[2]=50)."
 )
 
 
@@ -347,7 +406,13 @@ def load_scenario(name_or_path: str | Path, overrides: Mapping[str, Any] | Seque
         given.append(f"--duration {duration:g}")
         data = {**data, "duration_s": duration}
     if overrides:
-        data = apply_overrides(data, overrides)
+        def defaults(d, _src=src):
+            try:
+                return scenario_from_data(d, _src).to_data()
+            except ScenarioError:
+                return {}  # (the list is then "not a list": set the whole list)
+
+        data = apply_overrides(data, overrides, defaults)
         shown = ((f"{k}={excerpt(v)}" for k, v in overrides.items()) if isinstance(overrides, Mapping)
                  else (o if len(o) <= 80 else o[:77] + "..." for o in overrides))
         given.append(f"--set {', '.join(shown)}")
