@@ -222,7 +222,7 @@ class Simulation:
             actuator_names=tuple(self.system.actuator_names),
             control_dt=sc.control.period_s,
             params=dict(sc.controller.params),
-            initial=self.system.measure(0.0),
+            initial=self.system.measure(0.0) if self.errors is None else self.errors.first(self.system.measure(0.0)),
             extra=self.system.controller_extra(),
         )
 

@@ -149,6 +149,16 @@ class _Actuators:
         return u
 
 
+def _with(m, seen: dict):
+    """A copy of measurement ``m`` with the fields of ``seen`` replaced (the truth kept)."""
+    if hasattr(m, "__dict__") and not hasattr(type(m), "__slots__"):
+        out = object.__new__(type(m))
+        out.__dict__.update(m.__dict__)
+        out.__dict__.update(seen)
+        return out
+    return dataclasses.replace(m, **seen)
+
+
 class ErrorModels:
     """The scenario's sensor and actuator models for one system.
 
@@ -181,6 +191,17 @@ class ErrorModels:
     def active(self) -> bool:
         return bool(self.sensors) or self.actuators is not None
 
+    def first(self, measurement, stream: int = 0):
+        """The measurement the controller is first given, from the true ``measurement`` at
+        t = 0: every sensor's first sample with its generators fresh (what the wrapped
+        ``measure(0.0)`` of a run with ``stream`` returns). The models' state is left as a run's
+        start leaves it, and :meth:`wrap` starts them again, so drawing it shifts no stream."""
+        if not self.sensors:
+            return measurement
+        for s in self.sensors:
+            s.start(self.seed, stream)
+        return _with(measurement, {s.name: s(getattr(measurement, s.name)) for s in self.sensors})
+
     def wrap(self, measure, apply, log=None, dt_ns: int = 0, stream: int = 0):
         """``(measure, apply)`` with the models in front (the given ones while they are off),
         their state and generators reset: a run's start. ``log``: a LogWriter for the
@@ -210,12 +231,7 @@ class ErrorModels:
             if write is not None:
                 write(count[0], m, seen)
             count[0] += 1
-            if hasattr(m, "__dict__") and not hasattr(type(m), "__slots__"):
-                out = object.__new__(type(m))
-                out.__dict__.update(m.__dict__)
-                out.__dict__.update(seen)
-                return out
-            return dataclasses.replace(m, **seen)
+            return _with(m, seen)
 
         return measure_, apply_
 
