@@ -158,10 +158,14 @@ def test_bundled_campaigns_load():
     assert {"detumble_inertia", "capture_artc_vs_tc", "capture_contact_sweep"} <= set(names)
     sweep = load_campaign("capture_contact_sweep")
     assert sweep.n_total == 2 * 4 * 3
-    assert load_campaign("capture_artc_vs_tc").n_total == 4 * 10
+    cap = load_campaign("capture_artc_vs_tc")
+    assert cap.n_total == 4 * 25
+    assert cap.overrides["sensors.xi.delay_steps"] == 1 and "tsr.target.position_m[0]" in cap.dispersions
     det = load_campaign("detumble_inertia")
-    assert det.n_total == 5 * 20 and {s["scenario"] for s in samples(det, range(0, 100, 20))} == {
+    assert det.n_total == 5 * 3 * 8 and {s["scenario"] for s in samples(det, range(0, 120, 24))} == {
         str((ROOT / "scenarios" / f"detumble_case_{c}.yaml").resolve()) for c in "abcde"}
+    assert [s["values"]["sensors.qd.noise_std"] for s in samples(det, range(0, 24, 8))] == [0.0, 1e-4, 5e-4]
+    assert det.overrides["sensors.q.noise_std"] == 1e-4
 
 
 @pytest.mark.parametrize("text, key, expected", [
