@@ -28,6 +28,24 @@ def add_cli(sub) -> None:
     rep = csub.add_parser("report", help="report.md and figures of a campaign folder")
     rep.add_argument("dir", help="a campaign's output folder")
     rep.set_defaults(fn=_cmd_report)
+    d = csub.add_parser("diff", help="compare two campaign tables (every column but wall_time_s)",
+                        description="Compare the results.parquet of two campaign folders, rows by sample, "
+                                    "every column but wall_time_s (floats bit for bit). Exit 0 when "
+                                    "identical, 1 otherwise (the first differing sample and column named).")
+    d.add_argument("dir1", help="a campaign's output folder")
+    d.add_argument("dir2", help="another one (the same campaign on another engine or worker count)")
+    d.set_defaults(fn=_cmd_diff)
+    doc = csub.add_parser("doc", help="one Markdown page from several campaign folders (docs/campaigns.md)",
+                          description="Write the reports of campaign folders into one Markdown page, with the "
+                                      "commands that ran them, the machine, a few figures (copied to --images) "
+                                      "and the tables of --diff pairs compared.")
+    doc.add_argument("dirs", nargs="+", help="campaign output folders")
+    doc.add_argument("--out", required=True, help="the Markdown file to write")
+    doc.add_argument("--images", help="folder for the figures the page links (default: none)")
+    doc.add_argument("--diff", nargs=2, action="append", default=[], metavar=("DIR1", "DIR2"),
+                     help="compare the tables of two folders (repeatable)")
+    doc.add_argument("--figures", type=int, default=2, help="figures per campaign (default 2)")
+    doc.set_defaults(fn=_cmd_doc)
 
 
 def _cmd_run(args) -> int:
@@ -46,6 +64,21 @@ def _cmd_run(args) -> int:
         from tsrsim.campaign.report import write_report
 
         print(f"report: {write_report(res.out)}")
+    return 0
+
+
+def _cmd_diff(args) -> int:
+    from tsrsim.campaign.diff import diff_tables
+
+    res = diff_tables(args.dir1, args.dir2)
+    print(res)
+    return 0 if res.identical else 1
+
+
+def _cmd_doc(args) -> int:
+    from tsrsim.campaign.docs import write_doc
+
+    print(f"page: {write_doc(args.dirs, args.out, images=args.images, diffs=[tuple(p) for p in args.diff], figures=args.figures)}")
     return 0
 
 

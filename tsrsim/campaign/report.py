@@ -11,7 +11,7 @@ import math
 import shlex
 from pathlib import Path
 
-from tsrsim.campaign.stats import PERCENTILES, describe, wilson
+from tsrsim.campaign.stats import PERCENTILES, describe, newcombe, prob_greater, wilson
 from tsrsim.campaign.store import read_results
 from tsrsim.errors import TsrsimError
 
@@ -112,13 +112,14 @@ def write_report(out: str | Path) -> Path:
         L += [f"## Success by `{d}`", "", "| value | successes | samples | rate | Wilson 95 % interval |",
               "|---|---|---|---|---|"]
         for v in disp[d]["values"]:
-            sub = [r for r in rows if r.get(f"set.{d}") == (str(v) if isinstance(r.get(f"set.{d}"), str)
-                                                              and not isinstance(v, str) else v)]
+            sub = [r for r in rows if _is(r, d, v)]
             kk = sum(bool(r["success"]) for r in sub)
             a, b = wilson(kk, len(sub))
             rate = f"{kk / len(sub):.3f}" if sub else "-"
-            L.append(f"| {v} | {kk} | {len(sub)} | {rate} | [{a:.3f}, {b:.3f}] |")
+            L.append(f"| {_shown(d, v)} | {kk} | {len(sub)} | {rate} | [{a:.3f}, {b:.3f}] |")
         L.append("")
+    L += _comparisons(rows, disp, grouped)
+    L += _grid_table(rows, disp, chosen)
     completed = [r for r in rows if r["status"] == "completed"]
     L += ["## Metrics", "", f"Over the {len(completed)} completed samples (a diverged run's metrics "
           "describe its blow-up).", "", "| metric | n | mean | std | min | " + " | ".join(f"p{q}" for q in PERCENTILES)
@@ -140,7 +141,8 @@ def write_report(out: str | Path) -> Path:
           "|---" * (3 + len(disp) + (1 if chosen else 0)) + "|"]
     for r in worst:
         L.append(f"| {r['sample']} | {r['status']} | {'yes' if r['success'] else 'no'} | " + " | ".join(
-            _fmt(r.get(f"set.{d}")) for d in disp) + (f" | {_fmt(r.get(chosen[0]))}" if chosen else "") + " |")
+            _shown(d, r.get(f"set.{d}")) if d == "scenario" else _fmt(r.get(f"set.{d}")) for d in disp)
+            + (f" | {_fmt(r.get(chosen[0]))}" if chosen else "") + " |")
     L += ["", "Rerun a sample exactly:", ""]
     for r in worst:
         err = f" ({r['error']})" if r.get("error") else ""
@@ -149,6 +151,90 @@ def write_report(out: str | Path) -> Path:
     path = out / "report.md"
     path.write_text("\n".join(L))
     return path
+
+
+def _is(r: dict, d: str, v) -> bool:
+    """Whether row ``r`` has value ``v`` of dispersion ``d`` (a column of mixed values is text)."""
+    x = r.get(f"set.{d}")
+    return x == (str(v) if isinstance(x, str) and not isinstance(v, str) else v)
+
+
+def _shown(d: str, v) -> str:
+    """A dispersed value as the tables show it (a base scenario file by its name)."""
+    return Path(str(v)).name if d == "scenario" else str(v)
+
+
+def _rate(sub) -> tuple[int, int]:
+    return sum(bool(r["success"]) for r in sub), len(sub)
+
+
+def _comparisons(rows, disp, grouped) -> list[str]:
+    """For each choice or grid dispersion of two values: the probability that the first
+    value's success rate exceeds the second's (uniform priors, exact), and a 95 % interval of
+    the difference (Newcombe's, from the two Wilson intervals); overall and within each value
+    of every other such dispersion."""
+    L = []
+    for d in grouped:
+        values = disp[d]["values"]
+        if len(values) != 2:
+            continue
+        a, b = values
+        L += [f"## `{d}`: {_shown(d, a)} against {_shown(d, b)}", "",
+              f"P({_shown(d, a)} > {_shown(d, b)}): the probability that the success rate with `{d}` = "
+              f"{_shown(d, a)} exceeds the one with {_shown(d, b)}, given these samples (independent "
+              "uniform priors on the two rates); the difference of the rates with its Newcombe 95 % "
+              "interval (from the two Wilson intervals).", "",
+              f"| within | {_shown(d, a)} | {_shown(d, b)} | P({_shown(d, a)} > {_shown(d, b)}) | "
+              "difference | 95 % interval |", "|---|---|---|---|---|---|"]
+        subsets = [("all samples", rows)] + [
+            (f"`{g}` = {_shown(g, v)}", [r for r in rows if _is(r, g, v)])
+            for g in grouped if g != d for v in disp[g]["values"]]
+        for label, sub in subsets:
+            k1, n1 = _rate([r for r in sub if _is(r, d, a)])
+            k2, n2 = _rate([r for r in sub if _is(r, d, b)])
+            if not (n1 and n2):
+                continue
+            lo, hi = newcombe(k1, n1, k2, n2)
+            L.append(f"| {label} | {k1}/{n1} | {k2}/{n2} | {prob_greater(k1, n1, k2, n2):.3f} | "
+                     f"{k1 / n1 - k2 / n2:+.3f} | [{lo:+.3f}, {hi:+.3f}] |")
+        L.append("")
+    return L
+
+
+def _grid_table(rows, disp, chosen) -> list[str]:
+    """With two or more grid dispersions: success over the grid, a row per combination of all
+    but the last grid key, a column per value of the last (a cell: yes/no and the first
+    detailed metric for one sample per point; successes/samples and its median otherwise)."""
+    import itertools
+
+    grids = [d for d, spec in disp.items() if spec["dist"] == "grid"]
+    if len(grids) < 2:
+        return []
+    *row_keys, col_key = grids
+    metric = chosen[0] if chosen else None
+    name = metric.removeprefix("metric.") if metric else None
+    L = ["## Success over the grid", "",
+         (f"Each cell: success (yes/no) and {name} of the sample at that point; " if name else "Each cell: ")
+         + "for several samples per point, successes/samples and the median.", "",
+         "| " + " | ".join(f"`{k}`" for k in row_keys) + " | " + " | ".join(
+             f"`{col_key}` = {_shown(col_key, v)}" for v in disp[col_key]["values"]) + " |",
+         "|---" * (len(row_keys) + len(disp[col_key]["values"])) + "|"]
+    for combo in itertools.product(*(disp[k]["values"] for k in row_keys)):
+        sub = [r for r in rows if all(_is(r, k, v) for k, v in zip(row_keys, combo))]
+        cells = []
+        for v in disp[col_key]["values"]:
+            cell = [r for r in sub if _is(r, col_key, v)]
+            k, n = _rate(cell)
+            vals = [r.get(metric) for r in cell if r["status"] == "completed"] if metric else []
+            m = describe(vals).get("p50") if vals else None
+            tail = f" ({_fmt(m)})" if m is not None else ""
+            if n == 1:
+                cells.append(("yes" if k else "no") + tail)
+            else:
+                cells.append(f"{k}/{n}{tail}" if n else "-")
+        L.append("| " + " | ".join(_shown(k, v) for k, v in zip(row_keys, combo)) + " | " + " | ".join(cells) + " |")
+    L.append("")
+    return L
 
 
 def _figures(out: Path, rows, metrics, set_num) -> list[Path]:

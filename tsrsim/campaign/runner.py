@@ -159,6 +159,11 @@ def _ray(todo: list[dict], workers: int, address: str | None):
         # Workers of a local cluster import tsrsim from where the driver does.
         path = os.pathsep.join(p for p in sys.path if p)
         kwargs = {"address": address} if address else {"num_cpus": workers}
+        if not address:
+            # Ray runs its workers 15 nice levels below the driver (to keep a busy driver
+            # responsive); a campaign's driver only waits, its workers are the work: they run
+            # at the driver's priority, as the local engine's do (docs/decisions/0357).
+            os.environ.setdefault("RAY_worker_niceness", "0")
         try:
             ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
                      runtime_env={"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": "egl"}} if not address else None,
@@ -211,7 +216,8 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
         log_dir.mkdir(exist_ok=True)
     meta = {"campaign": camp.to_data(), "engine": engine, "workers": workers, "address": address,
             "keep_logs": keep_logs, "versions": versions(engine),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "resumed_with": len(done & set(range(camp.n_total)))}
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "resumed_with": len(done & set(range(camp.n_total))),
+            "machine": _machine()}
     (out / "campaign.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
     set_cols = list(camp.dispersions)
     t0 = time.perf_counter()
@@ -250,8 +256,30 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
     from tsrsim.campaign.store import read_results
 
     n_success = sum(bool(s) for s in read_results(out).column("success").to_pylist())
+    wall = time.perf_counter() - t0
+    meta.update({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "wall_time_s": wall, "samples_run": n_run,
+                 "load_average_end": _machine()["load_average"]})
+    (out / "campaign.json").write_text(json.dumps(meta, indent=2, default=str) + "\n")
     return CampaignRun(out=out, n_total=camp.n_total, n_before=camp.n_total - len(todo_idx), n_run=n_run,
-                       n_success=n_success, n_rows=n_rows, wall_time_s=time.perf_counter() - t0)
+                       n_success=n_success, n_rows=n_rows, wall_time_s=wall)
+
+
+def _machine() -> dict:
+    """The machine a campaign ran on: CPUs, the processor, the load average (1, 5, 15 min)."""
+    import os
+    import platform
+
+    try:
+        load = [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        load = None
+    cpu = platform.processor()
+    try:
+        with open("/proc/cpuinfo") as f:
+            cpu = next((ln.split(":", 1)[1].strip() for ln in f if ln.startswith("model name")), cpu)
+    except OSError:
+        pass
+    return {"cpu_count": os.cpu_count(), "cpu": cpu, "load_average": load}
 
 
 def _check_metrics(camp: Campaign, row: dict) -> None:

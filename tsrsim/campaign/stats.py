@@ -35,3 +35,31 @@ def describe(values) -> dict:
     out.update({f"p{q}": float(v) for q, v in zip(PERCENTILES, np.percentile(x, PERCENTILES))})
     out["max"] = float(x.max())
     return out
+
+
+def newcombe(k1: int, n1: int, k2: int, n2: int, z: float = Z95) -> tuple[float, float]:
+    """An interval of the difference ``p1 - p2`` of two independent proportions from their
+    Wilson intervals (Newcombe 1998, method 10, the hybrid score interval):
+    ``d - sqrt((p1 - l1)^2 + (u2 - p2)^2)`` to ``d + sqrt((u1 - p1)^2 + (p2 - l2)^2)``."""
+    if n1 <= 0 or n2 <= 0:
+        return -1.0, 1.0
+    p1, p2 = k1 / n1, k2 / n2
+    l1, u1 = wilson(k1, n1, z)
+    l2, u2 = wilson(k2, n2, z)
+    d = p1 - p2
+    return d - math.sqrt((p1 - l1) ** 2 + (u2 - p2) ** 2), d + math.sqrt((u1 - p1) ** 2 + (p2 - l2) ** 2)
+
+
+def prob_greater(k1: int, n1: int, k2: int, n2: int) -> float:
+    """P(p1 > p2) for independent success probabilities with uniform priors, after k1 of n1
+    and k2 of n2 successes: p_i ~ Beta(k_i + 1, n_i - k_i + 1). Exact, for integer parameters
+    (a sum of beta functions: P(X > Y) = sum_{i<a1} B(a2 + i, b1 + b2) / ((b1 + i) B(1 + i, b1)
+    B(a2, b2)) for X ~ Beta(a1, b1), Y ~ Beta(a2, b2))."""
+    from scipy.special import betaln
+
+    a1, b1, a2, b2 = k1 + 1, n1 - k1 + 1, k2 + 1, n2 - k2 + 1
+    # P(Y > X) by the sum with the roles swapped, then P(X > Y) = 1 - P(Y > X) (continuous).
+    total = 0.0
+    for i in range(a2):
+        total += math.exp(betaln(a1 + i, b1 + b2) - math.log(b2 + i) - betaln(1 + i, b2) - betaln(a1, b1))
+    return min(1.0, max(0.0, 1.0 - total))
