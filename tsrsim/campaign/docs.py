@@ -76,7 +76,7 @@ def write_doc(dirs, out_md: str | Path, *, images: str | Path | None = None, dif
     if intro:
         L += [intro, ""]
     L += [f"Generated {time.strftime('%Y-%m-%d %H:%M %Z')} with:", "", "```", *commands, "```", ""]
-    L += ["## Contents", ""] + [f"* [{Path(d).name}](#campaign-{Path(d).name.replace('_', '-')})" for d in dirs]
+    L += ["## Contents", ""] + [f"* [{Path(d).name}](#campaign-{Path(d).name.lower()})" for d in dirs]
     if diffs:
         L.append("* [Engines: identical tables](#engines-identical-tables)")
     L.append("")
