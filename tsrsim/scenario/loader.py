@@ -235,7 +235,7 @@ def scenario_files(name_or_path: str | Path) -> list[Path]:
 _KEY_PART = re.compile(r"^([^\[\]]+)((?:\[[0-9]+\])*)$")
 _KEY_INDEX = re.compile(r"\[([0-9]+)\]")
 _KEY_EXPECTED = ("expected a dotted key path like orbit.enabled (one element of a list: "
-                 "name[i], e.g. tsr.target.inertia_kg_m2[2])")
+                 "name[i], e.g. block.key[2])")
 
 
 def split_key(key: str, source: str = "--set") -> list:
@@ -379,7 +379,7 @@ OPTION_ORDER = (
     "3. --duration S: sets duration_s;\n"
     "4. every --set KEY=VALUE, in the order given (a later one wins over an earlier one and over "
     "steps 1-3; --set never drops anything else); KEY[i] sets element i of a list "
-    "(--set tsr.target.inertia_kg_m2[2]=50)."
+    "(--set block.key[2]=50)."
 )
 
 
