@@ -45,6 +45,7 @@ def add_cli(sub) -> None:
     doc.add_argument("--diff", nargs=2, action="append", default=[], metavar=("DIR1", "DIR2"),
                      help="compare the tables of two folders (repeatable)")
     doc.add_argument("--figures", type=int, default=2, help="figures per campaign (default 2)")
+    doc.add_argument("--intro", help="a Markdown file whose text opens the page")
     doc.set_defaults(fn=_cmd_doc)
 
 
@@ -78,7 +79,19 @@ def _cmd_diff(args) -> int:
 def _cmd_doc(args) -> int:
     from tsrsim.campaign.docs import write_doc
 
-    print(f"page: {write_doc(args.dirs, args.out, images=args.images, diffs=[tuple(p) for p in args.diff], figures=args.figures)}")
+    from pathlib import Path
+
+    from tsrsim.errors import TsrsimError
+
+    intro = ""
+    if args.intro:
+        try:
+            intro = Path(args.intro).read_text().strip()
+        except (OSError, UnicodeDecodeError) as exc:
+            raise TsrsimError(f"{args.intro}: cannot read the introduction ({exc})") from None
+    page = write_doc(args.dirs, args.out, images=args.images, diffs=[tuple(p) for p in args.diff],
+                     figures=args.figures, intro=intro, intro_file=args.intro)
+    print(f"page: {page}")
     return 0
 
 
