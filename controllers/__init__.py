@@ -94,6 +94,15 @@ class UnknownControllerError(KeyError):
     reference that cannot be loaded."""
 
 
+class BadControllerError(UnknownControllerError):
+    """A user's controller built, but without the protocol's methods (reported as the
+    scenario's ``controller.name``)."""
+
+
+#: the methods every controller has (controllers/base.py)
+_PROTOCOL = ("reset", "step", "state")
+
+
 def register(name: str, systems: tuple[str, ...], summary: str):
     """Decorator registering ``factory(context) -> Controller`` under ``name`` for the named
     ``systems`` (``("*",)``: every system)."""
@@ -254,8 +263,14 @@ def make(name: str, context: ControllerContext) -> Controller:
     if entry.origin == "tsrsim":
         return entry.factory(context)
     try:  # user code: whatever it raises while building is a bad controller/params, one line
-        return entry.factory(context)
+        controller = entry.factory(context)
     except UnknownControllerError:
         raise
     except Exception as exc:
         raise ValueError(f"controller {name!r} could not be built: {type(exc).__name__}: {exc}") from None
+    missing = [m for m in _PROTOCOL if not callable(getattr(controller, m, None))]
+    if missing:
+        raise BadControllerError(
+            f"controller {name!r} ({type(controller).__name__}) has no {', '.join(m + '()' for m in missing)}: "
+            f"a controller has reset(), step(t, measurement) and state() (controllers/base.py)")
+    return controller

@@ -106,6 +106,21 @@ def test_controller_for_another_system_is_refused(capsys):
     assert "is for system(s) dual_arm, not 'tsr'" in capsys.readouterr().err
 
 
+@pytest.mark.parametrize("drop", ["state", "reset", "step"])
+def test_a_controller_without_a_protocol_method_is_one_line_exit_2(tmp_path, capsys, drop):
+    """Built, but without reset/step/state: named at the start (not a traceback mid-run)."""
+    methods = {"reset": "    def reset(self): pass", "step": "    def step(self, t, m): return np.zeros(7)",
+               "state": "    def state(self): return {}"}
+    body = "\n".join(v for k, v in methods.items() if k != drop)
+    path = tmp_path / "partial.py"
+    path.write_text(f"import numpy as np\nclass Partial:\n    def __init__(self, ctx): pass\n{body}\n")
+    out = tmp_path / "p.mcap"
+    assert main(["run", "detumble", "--controller", f"{path}:Partial", "--duration", "0.1", "--out", str(out)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and f"has no {drop}()" in err and "controller.name" in err, err
+    assert not out.exists()
+
+
 def test_bad_params_of_a_user_controller_exit_2(capsys):
     assert main(["run", "detumble", "--controller", REF, "--set", "controller.params.kp=1", "--duration", "0.1"]) == 2
     err = capsys.readouterr().err
