@@ -139,8 +139,8 @@ def test_random_samples_reproducible_and_independent_of_count(tmp_path):
     assert a == b
     more = samples(load_campaign(p, samples=9))
     assert len(a) == 12 and len(more) == 18
-    # grid point g holds samples g*n .. g*n+n-1; random draw i depends on i only
-    assert [x["values"]["dual_arm.target.inertia_kg_m2"] for x in a] == [150.0] * 6 + [250.0] * 6
+    # sample i takes grid point i % n_grid (the points in turn); random draw i depends on i only
+    assert [x["values"]["dual_arm.target.inertia_kg_m2"] for x in a] == [150.0, 250.0] * 6
     assert [x["values"]["dual_arm.target.mass_kg"] for x in a[:6]] == [x["values"]["dual_arm.target.mass_kg"] for x in more[:6]]
     other = samples(load_campaign(_write(tmp_path, (BASE + DISP).replace("seed: 5", "seed: 6"), "d.yaml")))
     assert [x["values"] for x in other] != [x["values"] for x in a]
@@ -164,7 +164,7 @@ def test_bundled_campaigns_load():
     det = load_campaign("detumble_inertia")
     assert det.n_total == 5 * 3 * 8 and {s["scenario"] for s in samples(det, range(0, 120, 24))} == {
         str((ROOT / "scenarios" / f"detumble_case_{c}.yaml").resolve()) for c in "abcde"}
-    assert [s["values"]["sensors.qd.noise_std"] for s in samples(det, range(0, 24, 8))] == [0.0, 1e-4, 5e-4]
+    assert [s["values"]["sensors.qd.noise_std"] for s in samples(det, range(3))] == [0.0, 1e-4, 5e-4]
     assert det.overrides["sensors.q.noise_std"] == 1e-4
 
 
@@ -220,6 +220,22 @@ def test_folder_of_another_campaign_is_refused(tmp_path):
         _check_folder(c, out)
     (out / "campaign.json").write_text(json.dumps({"campaign": {**c.to_data(), "samples": 99}}))
     _check_folder(c, out)  # random sampling: more (or fewer) samples extend the same table
+
+
+def test_a_random_campaign_with_a_grid_extends_to_the_same_rows(tmp_path):
+    """Extending with --samples keeps the first rows (a resumed folder runs only the new ones):
+    every sample of the smaller campaign is, point and draws and seed, the larger one's."""
+    grid = ("dispersions:\n  controller.name: {dist: grid, values: [tde, tde_asmc]}\n"
+            "  dual_arm.target.b_t_m: {dist: grid, values: [0.2, 0.3, 0.4]}\n"
+            "  dual_arm.target.mass_kg: {dist: uniform, low: 150.0, high: 250.0}\n")
+    small = load_campaign(_write(tmp_path, BASE.replace("samples: 6", "samples: 2") + grid, "s.yaml"))
+    large = load_campaign(_write(tmp_path, BASE.replace("samples: 6", "samples: 5") + grid, "l.yaml"))
+    a, b = samples(small), samples(large)
+    assert len(a) == 12 and len(b) == 30
+    assert a == b[:12]
+    for n, camp in ((12, small), (30, large)):  # each point equally often
+        points = [(s["values"]["controller.name"], s["values"]["dual_arm.target.b_t_m"]) for s in samples(camp)]
+        assert {points.count(p) for p in set(points)} == {n // 6} and len(set(points)) == 6
 
 
 def test_unknown_success_metric_is_the_campaign_files_error(tmp_path):

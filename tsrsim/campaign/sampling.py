@@ -1,7 +1,8 @@
 """The samples of a campaign: full-factorial grid points times random draws.
 
-Sample ``i`` (0 <= i < n_grid * samples) takes grid point ``i // samples`` (the grids in file
-order, the last one varying fastest) and draw ``i`` of the other dispersions. Every draw is the
+Sample ``i`` (0 <= i < n_grid * samples) takes grid point ``i % n_grid`` (the grids in file
+order, the last one varying fastest: the points in turn, so that sample ``i``'s point does not
+depend on the number of samples) and draw ``i`` of the other dispersions. Every draw is the
 inverse CDF of a uniform number ``u`` in (0, 1):
 
 * ``random``: ``u`` from the generator of sample ``i``, ``SeedSequence(seed, spawn_key=(0, i))``,
@@ -85,7 +86,7 @@ def samples(camp: Campaign, indices=None) -> list[dict]:
     u = uniforms(camp, indices)
     out = []
     for r, i in enumerate(indices):
-        picked = dict(zip(grid_keys, grid[i // camp.samples]))
+        picked = dict(zip(grid_keys, grid[i % len(grid)]))
         for j, key in enumerate(rand_keys):
             v = ppf(camp.dispersions[key], u[r, j:j + 1])
             picked[key] = _plain(v[0] if isinstance(v, list) else v[0])
