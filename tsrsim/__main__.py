@@ -15,6 +15,14 @@ try:
 except KeyboardInterrupt:  # Ctrl-C / SIGTERM during the first imports: one line, exit 130
     print("tsrsim: interrupted", file=sys.stderr)
     sys.exit(130)
+except ImportError as _exc:  # (the same inside a C extension's import)
+    _cause = _exc
+    while _cause is not None and not isinstance(_cause, KeyboardInterrupt):
+        _cause = _cause.__cause__ or _cause.__context__
+    if _cause is None:
+        raise
+    print("tsrsim: interrupted", file=sys.stderr)
+    sys.exit(130)
 
 try:
     _code = main()

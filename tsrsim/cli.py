@@ -454,6 +454,19 @@ def main(argv=None) -> int:
             pass
 
 
+def _caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is somewhere in ``exc``'s chain of causes (Ctrl-C inside a C
+    extension's initialisation: an ImportError caused by it, possibly wrapped in the importing
+    package's own ImportError)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False
+
+
 def _main(argv) -> int:
     command = None
     try:
@@ -478,7 +491,7 @@ def _main(argv) -> int:
         print("tsrsim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED
     except ImportError as exc:  # Ctrl-C inside a C extension's import arrives as its ImportError
-        if not isinstance(exc.__cause__ or exc.__context__, KeyboardInterrupt):
+        if not _caused_by_interrupt(exc):
             raise
         print("tsrsim: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

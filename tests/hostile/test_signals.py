@@ -233,3 +233,23 @@ def test_a_stalled_writer_whose_signal_handler_does_not_stop_the_run(tmp_path):
     assert proc.returncode == 1, err
     assert_one_line(err)
     assert "disk stopped accepting writes" in err and f"{out}.partial" in err
+
+
+def test_ctrl_c_inside_a_nested_c_extension_import_is_exit_130(monkeypatch, capsys):
+    """Ctrl-C while MuJoCo initialises its C module: the KeyboardInterrupt causes the module's
+    ImportError, which causes mujoco's own ("initialization failed" twice): one line, exit 130."""
+    import tsrsim.cli as cli
+
+    def interrupted_import(args, sc):
+        try:
+            try:
+                raise KeyboardInterrupt
+            except KeyboardInterrupt as ki:
+                raise ImportError("initialization failed") from ki
+        except ImportError as inner:
+            raise ImportError("initialization failed") from inner
+
+    monkeypatch.setattr(cli, "_simulation", interrupted_import)
+    assert cli.main(["run", "detumble", "--duration", "0.1", "--quiet"]) == 130
+    err = capsys.readouterr().err
+    assert err.strip() == "tsrsim: interrupted"
