@@ -65,6 +65,7 @@ def test_two_workers_identical_and_cli_exit_0(camp_file, one, tmp_path, capsys):
     assert "identical: yes, 8 rows" in capsys.readouterr().out
 
 
+@pytest.mark.xdist_group("ray")  # (one local Ray cluster at a time: both on one test worker)
 def test_ray_engine_identical(camp_file, one, tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install 'tsrsim[ray]')")
     ray_out = tmp_path / "ray"

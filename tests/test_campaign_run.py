@@ -118,6 +118,7 @@ def test_rerun_command_reproduces_the_sample(camp_file, reference):
         assert summary["momentum_reduction"] == row["metric.momentum_reduction"]
 
 
+@pytest.mark.xdist_group("ray")  # (one local Ray cluster at a time: both on one test worker)
 def test_ray_engine_same_table(camp_file, reference, tmp_path):
     pytest.importorskip("ray", reason="ray is not installed (pip install 'tsrsim[ray]')")
     out = tmp_path / "ray"
