@@ -2,7 +2,7 @@
 targets: parallel efficiency >= 90 % on 2 workers against 1; overhead per sample <= 0.1 s beyond
 its simulation on the local engine, <= 0.3 s on Ray).
 
-    python benchmarks/bench_campaign.py [--samples 36] [--duration 10.0] [--repeats 2] [--engines local,ray]
+    python benchmarks/bench_campaign.py [--samples 100] [--duration 30.0] [--repeats 2] [--engines local,ray]
 
 The campaign: the detumble with its target mass dispersed (``--duration`` s runs, logs off),
 ``--samples`` samples, run ``--repeats`` times per (engine, workers) in fresh output folders,
@@ -22,11 +22,10 @@ start-up, the scheduling and the result collection are the extra work); it is th
 efficiency an idle machine would show if both runs kept their workers busy, and the
 utilisations say how far the loaded run was from that. The load average is printed before
 and after. The last lines say whether each target is met (on the wall clock, and from CPU
-time). The default campaign is CPU-bound: each worker's start-up (imports, MuJoCo, numba's
-cache; about 4 s of CPU measured under load) is paid once per worker, so with ``W`` seconds of
-simulation in all the best wall-clock efficiency is ``(S + W) / (2 S + W)``: 90 % needs
-``W >= 8 S``; 36 detumble runs of 10 s are about 32 s of CPU. Estimated 4 to 5 minutes on an
-idle 2-CPU machine (from the loaded measurement; not measured idle).
+time). The default campaign is CPU-bound: each worker's start-up (imports, MuJoCo, numba's cache;
+a few seconds of CPU) is paid once per worker, so with ``W`` seconds of simulation in all the
+best wall-clock efficiency is ``(S + W) / (2 S + W)``: 90 % needs ``W >= 8 S``; 100 detumble
+runs of 30 s are about 110 s of CPU. About 12 minutes on an idle 2-CPU machine (both engines).
 """
 from __future__ import annotations
 
@@ -80,8 +79,8 @@ def _verdict(ok: bool) -> str:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--samples", type=int, default=36)
-    ap.add_argument("--duration", type=float, default=10.0)
+    ap.add_argument("--samples", type=int, default=100)
+    ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--repeats", type=int, default=2)
     ap.add_argument("--engines", default="local,ray")
     args = ap.parse_args()
