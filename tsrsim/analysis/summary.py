@@ -34,6 +34,9 @@ class Metrics:
 
     topics: tuple[str, ...] | None = None
     command_keys = ("command_peak", "command_total_variation")
+    #: units of the metrics whose names do not end in theirs (shown by ``tsrsim summary`` and
+    #: ``tsrsim run``): ``{name: unit}``, "" for a dimensionless number
+    units: dict[str, str] = {}
 
     def __init__(self, metadata: dict[str, dict[str, str]]):
         self.metadata = metadata
@@ -178,8 +181,23 @@ def summarize(path) -> dict:
     return summarize_log(read_log(path))
 
 
-def format_table(metrics: dict) -> str:
-    """A two-column plain-text table of ``metrics``."""
+def units_of(metrics: dict) -> dict[str, str]:
+    """The units of the summary's metrics whose names do not end in one (their system's
+    ``Metrics.units``; "" for a dimensionless number); {} for an unknown system."""
+    from tsrsim import systems
+
+    try:
+        ref = systems.get(metrics.get("system")).metrics
+    except systems.UnknownSystemError:
+        return {}
+    return dict(getattr(systems.load(ref), "units", {}) if ref else {})
+
+
+def format_table(metrics: dict, units: dict[str, str] | None = None) -> str:
+    """A two-column plain-text table of ``metrics``, each number with its unit (``units``, by
+    default the system's :attr:`Metrics.units`; names that end in a unit, ``_s``, ``_N``, ...,
+    carry theirs)."""
+    units = units_of(metrics) if units is None else units
     rows = []
     for k, v in metrics.items():
         if isinstance(v, float):
@@ -188,6 +206,8 @@ def format_table(metrics: dict) -> str:
             s = ", ".join(f"{a}={b:.4g}" if isinstance(b, float) else f"{a}={b}" for a, b in v.items())
         else:
             s = str(v)
+        if units.get(k) and v is not None and not isinstance(v, (bool, str)):
+            s += f" {units[k]}" if isinstance(v, (int, float)) else f" ({units[k]})"
         rows.append((k, s))
     w = max(len(k) for k, _ in rows)
     return "\n".join(f"{k:<{w}}  {s}" for k, s in rows)

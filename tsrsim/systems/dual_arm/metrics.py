@@ -15,6 +15,14 @@ _MOMENTUM, _CTRL = "/dual_arm/momentum", "/controller/state"
 class DualArmMetrics(Metrics):
     topics = (_MOMENTUM, _CTRL)
     command_keys = ("torque_peak", "torque_total_variation")
+    units = {
+        "angular_momentum_initial": "N m s", "angular_momentum_final": "N m s",
+        "angular_momentum_norm_final": "N m s", "linear_momentum_drift": "N s",
+        "energy_drift_rel": "", "target_rate_initial": "rad/s", "target_rate_final": "rad/s",
+        "base_attitude_error_final": "rad", "base_attitude_error_max": "rad", "momentum_reduction": "",
+        "torque_peak": "N m", "torque_total_variation": "N m/s", "base_tracking_error_final": "rad",
+        "sliding_max_abs": "rad/s",
+    }
 
     def __init__(self, metadata):
         super().__init__(metadata)

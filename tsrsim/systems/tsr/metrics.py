@@ -22,6 +22,7 @@ STEADY_WINDOW_S = 5.0  # the length's steady error: mean |e_l| over the last 5 s
 
 class TSRMetrics(Metrics):
     topics = (_STATE, _TARGET, _COMMAND, _CTRL, _CONTACT, _CAPTURE)
+    units = {"contact_count": "", "contact_count_after_20s": ""}  # (counts; the other names end in their unit)
 
     def __init__(self, metadata):
         super().__init__(metadata)
