@@ -30,7 +30,6 @@ from dm_control.rl import control
 import dm_env
 from dm_env import specs
 
-import controllers
 from tsrsim.core.loop import Run, Simulation
 from tsrsim.errors import SimulationError
 
