@@ -428,13 +428,22 @@ def main(argv=None) -> int:
         log_module = sys.modules.get("tsrsim.io.log")
         return len(log_module.DROPPED_SIGNALS) if log_module is not None else 0
 
+    late = []  # signals after the command's work, while its exit code is decided
+
+    def mark(signum, frame):
+        late.append(signum)
+
+    sigint_before = signal.getsignal(signal.SIGINT) if main_thread else None
     dropped_before = dropped()
     try:
         try:
             code = _main(argv)
+            if main_thread:  # the work is done: from the first of these calls on, an interrupt only marks it
+                for sig in (signal.SIGINT, *previous):
+                    signal.signal(sig, mark)
         except KeyboardInterrupt:  # (arrived between _main's handlers and here)
             code = None
-        if code is None or (code == EXIT_OK and (swallowed or dropped() > dropped_before)):
+        if code is None or (code == EXIT_OK and (swallowed or late or dropped() > dropped_before)):
             print("tsrsim: interrupted", file=sys.stderr)
             code = EXIT_INTERRUPTED
         return code
@@ -448,8 +457,9 @@ def main(argv=None) -> int:
             sys.unraisablehook = hook
             for sig, handler in previous.items():
                 signal.signal(sig, signal.SIG_IGN if ending else (signal.SIG_DFL if handler is None else handler))
-            if main_thread and ending:
-                signal.signal(signal.SIGINT, signal.SIG_IGN)
+            if main_thread:
+                signal.signal(signal.SIGINT, signal.SIG_IGN if ending else
+                              (signal.SIG_DFL if sigint_before is None else sigint_before))
         except KeyboardInterrupt:
             pass
 

@@ -253,3 +253,52 @@ def test_ctrl_c_inside_a_nested_c_extension_import_is_exit_130(monkeypatch, caps
     assert cli.main(["run", "detumble", "--duration", "0.1", "--quiet"]) == 130
     err = capsys.readouterr().err
     assert err.strip() == "tsrsim: interrupted"
+
+
+# ------------------------------------------------ Ctrl-C while a log is closed (decision 0417)
+def _open_writer(path):
+    from tsrsim.io.log import LogWriter
+
+    w = LogWriter(path)
+    w.add_metadata("m", {"a": "b"})  # (the first block: the creation's hold ends here)
+    ch = w.channel("/x", "json", {"type": "object"})
+    w.write(ch, 0, {"v": 1})
+    return w
+
+
+def test_a_signal_met_in_a_closing_function_is_held_and_the_log_completes(tmp_path):
+    """What the CPU-time offsets found (CI, under load): a SIGINT that Python handles at the
+    first instruction of LogWriter.close (or of the loop's end of a run), before any flag
+    can be set, raised there and left the .partial without its footer. The writer's handler,
+    met in a frame of a `closing` function, holds it; the close drops it (the command exits
+    130 through DROPPED_SIGNALS) and the log is complete."""
+    import tsrsim.io.log as L
+    from tsrsim.io.closing import closing
+
+    out = tmp_path / "x.mcap"
+    w = _open_writer(out)
+    dropped = len(L.DROPPED_SIGNALS)
+
+    @closing
+    def end_of_run(writer):
+        writer._on_signal(signal.SIGINT, sys._getframe())  # as Python would at this frame's entry
+        writer.close()
+
+    end_of_run(w)
+    assert len(L.DROPPED_SIGNALS) == dropped + 1
+    assert out.exists() and not Path(str(out) + ".partial").exists()
+    log = read_log(out)
+    assert not log.truncated and log.load("/x") == [(0, {"v": 1})] and log.metadata["m"] == {"a": "b"}
+
+
+def test_a_signal_met_outside_a_closing_function_still_interrupts(tmp_path):
+    """The control case: between writer blocks and outside any closing function the
+    writer's handler raises at once (Ctrl-C stops a run whose controller never returns)."""
+    out = tmp_path / "x.mcap"
+    w = _open_writer(out)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            w._on_signal(signal.SIGINT, sys._getframe())
+    finally:
+        w.close()
+    assert not read_log(out).truncated

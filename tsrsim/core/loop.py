@@ -44,6 +44,7 @@ from tsrsim.errors import ControllerError, LogError, ScenarioError, SimulationEr
 from tsrsim.core.watchdog import StepTimeout, Watchdog
 from tsrsim.core.external_forces import ExternalForces, OrbitalForces, OrbitSettings
 from tsrsim.scenario import Scenario
+from tsrsim.io.closing import closing
 from tsrsim.io.schemas import CONTROLLER_STATE_SCHEMA
 from tsrsim.systems import make_system
 from tsrsim.io.scene import BodyFrames
@@ -253,6 +254,7 @@ class Simulation:
             log.close()
             raise
 
+    @closing
     def _close_log(self, log, status: str) -> dict | None:
         """The run's end (its status) in the log, the log closed; the summary."""
         from tsrsim.analysis.summary import RUN_END_METADATA, assemble
@@ -689,6 +691,7 @@ class Run:
         if err is not None:
             self.error, self.status = err, "diverged"
 
+    @closing
     def finish(self, status: str = "completed", *, last_state: bool = True) -> dict | None:
         """End the run (once): the final state (:meth:`end`, unless ``last_state`` is False,
         e.g. after an interruption) and the log closed with the run's end record: ``status``
@@ -698,11 +701,14 @@ class Run:
         try:
             if last_state:
                 self.end()
-        except BaseException:
-            self._close("failed")
+        except BaseException as exc:
+            from tsrsim.io.log import Terminated
+
+            self._close("interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed")
             raise
         return self._close(self.status if self.error is not None else status)
 
+    @closing
     def _close(self, status: str) -> dict | None:
         self.closed, self.status = True, status
         try:

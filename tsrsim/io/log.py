@@ -55,6 +55,7 @@ from mcap.stream_reader import StreamReader
 from mcap.writer import CompressionType, Writer
 
 from tsrsim.errors import LogAbandoned, LogFieldError, LogError, LogWriteError, OutputError
+from tsrsim.io.closing import closing, in_closing
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
 
 __all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
@@ -618,7 +619,7 @@ class LogWriter:
     # ---------------------------------------------------------------- signals
     def _on_signal(self, signum, frame) -> None:
         self._signalled = True
-        if self._critical:
+        if self._critical or (not self._closed and in_closing(frame)):
             if self._pending_signal is None:
                 self._pending_signal = signum
             return
@@ -940,10 +941,11 @@ class LogWriter:
         self._check_open()
         self._flush_chunk()
 
+    @closing
     def close(self) -> None:
         """Write the last chunk, the summary and the footer; wait for the writer thread.
-        Idempotent. Signals during the close are held and dropped (the file completes),
-        unless the writer stalls (see the module docstring)."""
+        Idempotent. Signals during the close (from its first instruction) are held and
+        dropped (the file completes), unless the writer stalls (see the module docstring)."""
         if self._closed:
             return
         if self._previous_handlers:  # (main thread) the handlers may have changed since __init__
