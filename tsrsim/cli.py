@@ -375,6 +375,17 @@ def _one_line_warning(message, category, filename, lineno, file=None, line=None)
 _LOG_READERS = ("summary", "plot", "replay")
 
 
+#: The interrupts this process's command has received (main's handlers; a log writer's
+#: handler chains to them): an error while one is seen is reported as the interrupt, since
+#: C extensions may turn the KeyboardInterrupt raised inside them into their own error.
+SIGNALS_SEEN: list[int] = []
+
+
+def _on_sigint(signum, frame):
+    SIGNALS_SEEN.append(signum)
+    raise KeyboardInterrupt
+
+
 class _Interrupted(KeyboardInterrupt):
     """SIGTERM / SIGHUP outside a run (start-up, a summary): ends the command like Ctrl-C."""
 
@@ -388,6 +399,7 @@ def _interrupt_handlers():
     fired = []
 
     def handler(signum, frame):
+        SIGNALS_SEEN.append(signum)
         if fired:
             return  # already stopping
         fired.append(signum)
@@ -412,6 +424,10 @@ def main(argv=None) -> int:
     import signal
 
     main_thread = threading.current_thread() is threading.main_thread()
+    SIGNALS_SEEN.clear()
+    sigint_before = signal.getsignal(signal.SIGINT) if main_thread else None
+    if main_thread and sigint_before is signal.default_int_handler:  # (not an ignored SIGINT: `cmd &`)
+        signal.signal(signal.SIGINT, _on_sigint)
     previous = _interrupt_handlers() if main_thread else {}
     code = None
     swallowed = []  # an interrupt that arrived inside a finaliser (Python prints and drops it)
@@ -433,7 +449,6 @@ def main(argv=None) -> int:
     def mark(signum, frame):
         late.append(signum)
 
-    sigint_before = signal.getsignal(signal.SIGINT) if main_thread else None
     dropped_before = dropped()
     try:
         try:
@@ -495,6 +510,9 @@ def _main(argv) -> int:
             os.environ["MUJOCO_GL"] = "egl"
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
+        if SIGNALS_SEEN:  # (a C extension turned the interrupt into its own error: a pybind11 call's
+            print("tsrsim: interrupted", file=sys.stderr)  # "incompatible function arguments")
+            return EXIT_INTERRUPTED
         print(f"tsrsim: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
@@ -513,10 +531,16 @@ def _main(argv) -> int:
             return EXIT_INTERRUPTED
         raise
     except OSError as exc:  # a path the OS refuses (an output folder on a read-only disk, ...)
+        if SIGNALS_SEEN:
+            print("tsrsim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"tsrsim: {where}{exc.strerror or _one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
+        if SIGNALS_SEEN:
+            print("tsrsim: interrupted", file=sys.stderr)
+            return EXIT_INTERRUPTED
         if command not in _LOG_READERS:
             raise
         logs = [a for a in (argv or []) if a.endswith(".mcap")]

@@ -78,6 +78,32 @@ def test_ctrl_c_inside_an_extension_import_is_exit_130_one_line(monkeypatch, cap
     assert capsys.readouterr().err.strip() == "tsrsim: interrupted"
 
 
+def test_ctrl_c_a_c_extension_turned_into_its_own_error_is_exit_130_one_line(monkeypatch, capsys):
+    """Found by the CPU-time offsets under load: Ctrl-C inside a pybind11 call of MuJoCo's
+    model editing (the KeyboardInterrupt raised while it converted an argument) came out as
+    "incompatible function arguments", reported as a bad scenario key with exit 2. An error
+    while the command has received an interrupt is reported as the interrupt."""
+    import tsrsim.cli as cli
+    from tsrsim.errors import ScenarioError
+
+    def swallowing_extension(args):
+        try:
+            os.kill(os.getpid(), signal.SIGINT)  # (handled at once, by the command's handler)
+        except KeyboardInterrupt:
+            pass  # what pybind11 does with an error while it converts an argument
+        raise ScenarioError("detumble", "controller.params", "incompatible function arguments")
+
+    monkeypatch.setattr(cli, "cmd_list", swallowing_extension)
+    assert cli.main(["list"]) == 130
+    assert capsys.readouterr().err.strip() == "tsrsim: interrupted"
+    def bad_key(args):
+        raise ScenarioError("x", "y", "bad")
+
+    monkeypatch.setattr(cli, "cmd_list", bad_key)
+    assert cli.main(["list"]) == 2  # (no interrupt: the error as it is)
+    assert capsys.readouterr().err.strip() == "tsrsim: x: key 'y': bad"
+
+
 def test_an_import_error_not_caused_by_an_interrupt_is_not_hidden(monkeypatch):
     import tsrsim.cli as cli
 
