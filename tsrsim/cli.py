@@ -463,11 +463,12 @@ def main(argv=None) -> int:
             code = EXIT_INTERRUPTED
         return code
     finally:
-        # The process's own command, interrupted: the rest of a burst of signals is ignored (the
-        # process is ending; a default action now would turn exit 130 into 143 or a traceback).
+        # The process's own command, ended: later signals are ignored (the code is decided; a
+        # default action now would turn exit 130 into 143 or a traceback, and the interpreter's
+        # finalisation puts SIG_DFL back under a Python handler: a Ctrl-C there was exit -2).
         # Called with argv (in-process), the caller's handlers are put back. An interrupt
         # while they are put back is dropped (once ending, the code is decided).
-        ending = code == EXIT_INTERRUPTED and argv is None
+        ending = argv is None
         try:
             sys.unraisablehook = hook
             for sig, handler in previous.items():
@@ -510,7 +511,7 @@ def _main(argv) -> int:
             os.environ["MUJOCO_GL"] = "egl"
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
-        if SIGNALS_SEEN:  # (a C extension turned the interrupt into its own error: a pybind11 call's
+        if SIGNALS_SEEN and exc.exit_code != EXIT_INTERRUPTED:  # (a C extension turned the interrupt into its own error: a pybind11 call's
             print("tsrsim: interrupted", file=sys.stderr)  # "incompatible function arguments")
             return EXIT_INTERRUPTED
         print(f"tsrsim: {exc}", file=sys.stderr)
