@@ -424,6 +424,11 @@ def main(argv=None) -> int:
     import signal
 
     main_thread = threading.current_thread() is threading.main_thread()
+    if argv is None:  # the process's own command: the collector seldom during start-up's imports
+        import gc  # (numba's ~1e6 objects made each full collection cost; measured: -10 % CPU of a
+        # short run, as with the collector off; docs/decisions/0418-collector-in-the-cli.md)
+
+        gc.set_threshold(20_000, 20, 100)
     SIGNALS_SEEN.clear()
     sigint_before = signal.getsignal(signal.SIGINT) if main_thread else None
     if main_thread and sigint_before is signal.default_int_handler:  # (not an ignored SIGINT: `cmd &`)
@@ -469,6 +474,10 @@ def main(argv=None) -> int:
         # Called with argv (in-process), the caller's handlers are put back. An interrupt
         # while they are put back is dropped (once ending, the code is decided).
         ending = argv is None
+        if ending:  # the interpreter's exit collects every object left (numba's, MuJoCo's):
+            import gc  # ~0.2-0.6 s of CPU for nothing; frozen objects are skipped by it
+
+            gc.freeze()  # (files and the log are closed by now; atexit handlers still run)
         try:
             sys.unraisablehook = hook
             for sig, handler in previous.items():
