@@ -333,7 +333,7 @@ def test_a_hung_disk_does_not_keep_ctrl_c_waiting(tmp_path):
     _, err = proc.communicate(timeout=30)
     elapsed = time.monotonic() - t0
     assert proc.returncode == 130, err
-    assert elapsed < 3.0, elapsed  # STALL_TIMEOUT_S (1 s) of no progress, then it gives up
+    assert elapsed < 3.0, elapsed  # STALL_TIMEOUT_S (1 s) inside one write, then it gives up
 
 
 # --------------------------------------------------------------------------- memory, API

@@ -466,7 +466,6 @@ def main(argv=None) -> int:
         if code is None or (code == EXIT_OK and (swallowed or late or dropped() > dropped_before)):
             print("tsrsim: interrupted", file=sys.stderr)
             code = EXIT_INTERRUPTED
-        return code
     finally:
         # The process's own command, ended: later signals are ignored (the code is decided; a
         # default action now would turn exit 130 into 143 or a traceback, and the interpreter's
@@ -487,6 +486,10 @@ def main(argv=None) -> int:
                               (signal.SIG_DFL if sigint_before is None else sigint_before))
         except KeyboardInterrupt:
             pass
+    if code == EXIT_OK and late:  # (marked while the handlers were put back)
+        print("tsrsim: interrupted", file=sys.stderr)
+        code = EXIT_INTERRUPTED
+    return code
 
 
 def _caused_by_interrupt(exc: BaseException) -> bool:

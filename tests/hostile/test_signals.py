@@ -136,14 +136,27 @@ def test_ctrl_c_at_any_moment_of_a_run_is_exit_130_one_line_and_no_broken_file(t
     import tsrsim.io.log as L
     from tsrsim.cli import main
 
+    import tsrsim.cli as cli
+
     libc = ctypes.CDLL(None)
     out = tmp_path / "x.mcap"
     argv = ["run", "detumble", "--duration", "0.05", "--out", str(out), "--quiet"]
-    fired, marks = [], {}
+    fired, marks, active = [], {}, [False]
 
     def kick(signum, frame):
+        if not active[0]:  # (the timer ran out after the command: a Ctrl-C of this test's own)
+            return
         fired.append(1)
         libc.kill(os.getpid(), signal.SIGINT)  # (not os.kill: the handler must run in the command's code)
+
+    real_main = cli._main
+
+    def command(argv):
+        active[0] = True
+        try:
+            return real_main(argv)
+        finally:
+            active[0] = False
 
     real_init = L.LogWriter.__init__
 
@@ -168,11 +181,15 @@ def test_ctrl_c_at_any_moment_of_a_run_is_exit_130_one_line_and_no_broken_file(t
 
     previous = signal.signal(signal.SIGPROF, kick)
     L.LogWriter.__init__ = init
+    cli._main = command
     try:
         assert once(0)[0] == 0  # (warm: the imports and compilations done)
-        assert once(0)[0] == 0
-        t_writer = marks["writer"]
-        total = time.process_time() - marks["c0"]
+        t_writers, totals = [], []
+        for _ in range(4):  # (the offsets from the fastest of four: the runs that follow are as fast)
+            assert once(0)[0] == 0
+            t_writers.append(marks["writer"])
+            totals.append(time.process_time() - marks["c0"])
+        t_writer, total = min(t_writers), min(totals)
         delays = np.unique(np.round(np.r_[np.linspace(0.001, total, 30), np.linspace(t_writer - 0.01, t_writer + 0.03, 70)], 5))
         interrupted = 0
         t0 = time.monotonic()
@@ -187,6 +204,7 @@ def test_ctrl_c_at_any_moment_of_a_run_is_exit_130_one_line_and_no_broken_file(t
         assert time.monotonic() - t0 < 120
     finally:
         L.LogWriter.__init__ = real_init
+        cli._main = real_main
         signal.signal(signal.SIGPROF, previous)
     assert interrupted >= 25  # (the timer fired inside the command that often: not vacuous)
 

@@ -23,9 +23,10 @@ at every simulated second (``flush_every_s``) and when it exceeds ``chunk_size``
 Crash safety: the file's bytes are written by a writer thread (a bounded queue of blocks);
 ``kill -9`` loses at most what was not yet in a closed chunk (the last simulated second).
 While a chunk or the summary is being written, SIGINT / SIGTERM / SIGHUP are held and
-delivered after it; a writer that makes no progress for ``STALL_TIMEOUT_S`` after such a
-signal is abandoned (a hung disk cannot make Ctrl-C wait forever; the file then holds what
-reached the disk).
+delivered after it; a writer thread that stays inside one write for ``STALL_TIMEOUT_S``
+after such a signal is abandoned (a hung disk cannot make Ctrl-C wait forever; the file then
+holds what reached the disk). A thread that waits for the CPU is not stalled (issue 12's
+test of Ctrl-C at any moment, on a loaded machine, met a 1 s wait without a write under way).
 
 Reading (:func:`read_log`): messages are streamed chunk by chunk through the mcap reader
 (through the summary; without a valid summary, record by record up to the first damaged or
@@ -235,7 +236,7 @@ def _write(f, data) -> None:
 
 
 class _Stalled(Exception):
-    """The writer thread made no progress for STALL_TIMEOUT_S after an interrupt."""
+    """The writer thread was inside one write for STALL_TIMEOUT_S after an interrupt."""
 
 
 class _Output:
@@ -325,6 +326,7 @@ class _Sink:
         self._queue: queue.Queue = queue.Queue(max_blocks)
         self.error: BaseException | None = None
         self.written = 0  # bytes on their way to the OS so far (the thread's progress)
+        self.writing_since: float | None = None  # monotonic time the thread entered its current write
         self._give_up = give_up
         self._thread = threading.Thread(target=self._run, name="tsrsim-log-writer", daemon=True)
         self._thread.start()
@@ -332,7 +334,9 @@ class _Sink:
     def _run(self) -> None:
         try:
             while (block := self._queue.get()) is not None:
+                self.writing_since = time.monotonic()
                 _write(self._file, block)
+                self.writing_since = None
                 self.written += len(block)
         except BaseException as exc:  # noqa: BLE001 - reported to the simulation's thread
             self.error = exc
@@ -369,24 +373,25 @@ class _Sink:
                 self._queue.put(item, timeout=0.05)
                 return
             except queue.Full:
-                seen = self.written
                 if self._give_up():
-                    since = time.monotonic()
-                    while self.written == seen and self._queue.full():
-                        if time.monotonic() - since > STALL_TIMEOUT_S:
+                    while self._queue.full():
+                        if self._stalled():
                             raise _Stalled from None
                         time.sleep(0.01)
+
+    def _stalled(self) -> bool:
+        """The writer thread has been inside one write for STALL_TIMEOUT_S (a disk that does not
+        return; a thread that waits for the CPU on a loaded machine is not stalled)."""
+        since = self.writing_since
+        return since is not None and time.monotonic() - since > STALL_TIMEOUT_S
 
     def close(self) -> None:
         """Hand over what is buffered and end the thread; wait until the file is closed."""
         self.flush()
         self._put(None)
-        seen, since = self.written, time.monotonic()
         while self._thread.is_alive():
             self._thread.join(0.05)
-            if self.written != seen:
-                seen, since = self.written, time.monotonic()
-            elif self._give_up() and time.monotonic() - since > STALL_TIMEOUT_S:
+            if self._give_up() and self._stalled():
                 raise _Stalled
         self._check()
 
