@@ -282,3 +282,20 @@ def test_cem_example_beats_zero_action_on_a_small_budget(capsys):
     zero = float(out.split("zero action: return ")[1].split()[0])
     best = float(out.split("linear rate feedback: return ")[1].split(";")[0])
     assert best > zero and abs(zero) < 1e-6  # zero action: the momentum stays (the attitude cost ~ 0)
+
+
+def test_an_agent_episode_runs_no_watchdog_thread_and_a_residual_one_does():
+    """Agent-only episodes have no law to watch (the action is the command): no watchdog
+    thread per episode; a residual episode runs the scenario's controller (possibly a user's)
+    under the watchdog as `tsrsim run` does."""
+    import threading
+
+    def watchdogs():
+        return [t for t in threading.enumerate() if t.name == "tsrsim-controller-watchdog"]
+
+    for residual, expected in ((False, 0), (True, 1)):
+        env = envs.make_dm_env("detumble", duration=0.05, residual=residual)
+        env.reset()
+        env.step(np.zeros(env.action_spec().shape))
+        assert len(watchdogs()) == expected, residual
+        env.close()

@@ -71,7 +71,7 @@ def uniforms(camp: Campaign, indices) -> np.ndarray:
     return out
 
 
-def _plain(v):
+def plain(v):
     """numpy scalars -> Python (YAML, Parquet and the scenario loader take them as such)."""
     return v.item() if isinstance(v, np.generic) else v
 
@@ -89,13 +89,13 @@ def samples(camp: Campaign, indices=None) -> list[dict]:
         picked = dict(zip(grid_keys, grid[i % len(grid)]))
         for j, key in enumerate(rand_keys):
             v = ppf(camp.dispersions[key], u[r, j:j + 1])
-            picked[key] = _plain(v[0] if isinstance(v, list) else v[0])
+            picked[key] = plain(v[0] if isinstance(v, list) else v[0])
         base = picked.get("scenario", camp.base)
         values = {}
         for key in camp.dispersions:  # file order
             v = picked[key]
             if getattr(camp.dispersions[key], "relative", False):
                 v = float(v) * camp.base_values[(base, key)]
-            values[key] = _plain(v)
+            values[key] = plain(v)
         out.append({"sample": i, "seed": sample_seed(camp.seed, i), "scenario": base, "values": values})
     return out

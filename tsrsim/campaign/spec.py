@@ -216,7 +216,9 @@ def _read(path: Path) -> dict:
     return _read_yaml(path)
 
 
-def _dispersion(source: str, key: str, data) -> Any:
+def parse_dispersion(source: str, key: str, data) -> Any:
+    """The dispersion of scenario ``key`` given as ``data`` in a campaign file (or an environment's
+    ``dispersions``) at ``source``: a distribution or a Grid; ScenarioError naming the key."""
     where = f"dispersions.{key}"
     if not isinstance(data, dict):
         raise ScenarioError(source, where, f"expected a mapping with 'dist' (one of: {', '.join(DISTRIBUTIONS)}), got {data!r}")
@@ -249,7 +251,7 @@ def load_campaign(name_or_path: str | Path, *, samples: int | None = None) -> Ca
         if not isinstance(samples, int) or samples < 1:
             raise ScenarioError("--samples", "", f"expected an integer >= 1, got {samples!r}")
         cf = CampaignFile(**{**{k: getattr(cf, k) for k in CampaignFile.__dataclass_fields__}, "samples": samples})
-    dispersions = {str(k): _dispersion(src, str(k), v) for k, v in disp_data.items()}
+    dispersions = {str(k): parse_dispersion(src, str(k), v) for k, v in disp_data.items()}
     for key in dispersions:
         if key in cf.overrides:
             raise ScenarioError(src, f"dispersions.{key}", "also given in 'overrides'; give each key once")
@@ -269,7 +271,8 @@ def load_campaign(name_or_path: str | Path, *, samples: int | None = None) -> Ca
     return camp
 
 
-def _get(data: dict, key: str):
+def key_value(data: dict, key: str):
+    """The value of the dotted scenario ``key`` in the scenario mapping ``data``, or None where it is not given."""
     from tsrsim.scenario.loader import get_key, split_key
 
     try:
@@ -297,7 +300,7 @@ def _check(camp: Campaign) -> None:
             if key == "scenario":
                 continue
             if getattr(d, "relative", False):
-                b = _get(data, key)
+                b = key_value(data, key)
                 if not isinstance(b, (int, float)) or isinstance(b, bool):
                     raise ScenarioError(src, f"dispersions.{key}", f"relative: expected a number in the base "
                                                                    f"scenario {base}, got {b!r}")

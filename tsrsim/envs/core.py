@@ -164,8 +164,10 @@ class Runner:
         if self.log_path is not None:
             path = Path(str(self.log_path).format(episode=self.episode))
             self.last_log_path = path
+        # (agent-only: the controller is the agent's stand-in, no law to watch: no watchdog thread)
+        timeout = {} if self.residual else {"controller_timeout_s": None}
         self.run = self.sim.start(path, None, residual=self.residual, initialize=self._perturb, stream=self.episode,
-                                  commands=self._command_log)
+                                  commands=self._command_log, **timeout)
         if self.run.error is not None:  # a bad initial state: the episode is over
             self.run.finish()
         self.task.reset(self)

@@ -3,7 +3,7 @@
 ``dispersions={key: {dist: ..., ...}}`` takes the campaign files' syntax (:mod:`tsrsim.campaign.
 spec`: ``uniform``, ``normal``, ``truncated_normal``, ``lognormal``, ``choice``, with
 ``relative``), parsed and sampled by the campaign's own code (:func:`tsrsim.campaign.spec.
-_dispersion`, the inverse CDFs of :func:`tsrsim.campaign.sampling.ppf`). At every reset each key
+parse_dispersion`, the inverse CDFs of :func:`tsrsim.campaign.sampling.ppf`). At every reset each key
 draws one uniform number from the episode's generator (the environment's ``random``; Gymnasium:
 ``reset(seed=s)``'s ``np_random``), in the order given, before the initial-velocity noise; the
 values are applied as scenario overrides and the episode runs that scenario (its log embeds it).
@@ -37,7 +37,7 @@ class Dispersions:
     action bounds (the environment's action space is fixed)."""
 
     def __init__(self, base, spec: dict[str, Any]):
-        from tsrsim.campaign.spec import Grid, _dispersion, _get
+        from tsrsim.campaign.spec import Grid, key_value, parse_dispersion
 
         if not isinstance(spec, dict):
             raise ScenarioError(SOURCE, "dispersions", f"expected a mapping of scenario keys to distributions, "
@@ -51,12 +51,12 @@ class Dispersions:
             if key in ("seed", "scenario"):
                 raise ScenarioError(SOURCE, f"dispersions.{key}", "an environment has one base scenario and its "
                                                                   "seed; disperse the scenario's keys")
-            dist = _dispersion(SOURCE, key, d)
+            dist = parse_dispersion(SOURCE, key, d)
             if isinstance(dist, Grid):
                 raise ScenarioError(SOURCE, f"dispersions.{key}", "a grid is a campaign's sweep, not a draw at "
                                                                   "each reset; use {dist: choice, values: [...]}")
             if getattr(dist, "relative", False):
-                b = _get(self.data, key)
+                b = key_value(self.data, key)
                 if not isinstance(b, (int, float)) or isinstance(b, bool):
                     raise ScenarioError(SOURCE, f"dispersions.{key}", f"relative: expected a number in the base "
                                                                       f"scenario {base.name}, got {b!r}")
@@ -66,10 +66,10 @@ class Dispersions:
 
     # ------------------------------------------------------------------ draws
     def _value(self, key: str, u: float):
-        from tsrsim.campaign.sampling import _plain, ppf
+        from tsrsim.campaign.sampling import plain, ppf
 
         v = ppf(self.dists[key], np.array([u]))
-        v = _plain(v[0])
+        v = plain(v[0])
         if key in self.base_values:
             v = float(v) * self.base_values[key]
         return v
