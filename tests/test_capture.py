@@ -31,8 +31,9 @@ from tsrsim.systems.tsr.model import segment_axial_forces
 PLACES = {"a0a1", "a1a2", "b0b1", "b1b2", "c0c1", "c1c2", "front_plane"}
 
 
-@pytest.fixture(scope="module", params=[("artc", "analytic"), ("tc", "analytic"), ("artc", "mujoco"), ("tc", "mujoco")],
-                ids=lambda p: f"{p[0]}-{p[1]}")
+# One xdist group a variant: its run (the module fixture) is computed by one worker only.
+@pytest.fixture(scope="module", params=[pytest.param(v, id=f"{v[0]}-{v[1]}", marks=pytest.mark.xdist_group(f"capture-{v[0]}-{v[1]}"))
+                                        for v in (("artc", "analytic"), ("tc", "analytic"), ("artc", "mujoco"), ("tc", "mujoco"))])
 def capture(request, tmp_path_factory):
     ctrl, contact = request.param
     path = tmp_path_factory.mktemp("capture") / f"{ctrl}_{contact}.mcap"

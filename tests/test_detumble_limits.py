@@ -47,6 +47,10 @@ def _ids(cfg):
     return f"{case}-{ctrl}-base{b}-joint{j}"
 
 
+# One xdist group a configuration: its run (the module's cache) is computed by one worker only.
+PARAMS = [pytest.param(c, id=_ids(c), marks=pytest.mark.xdist_group(f"limits-{_ids(c)}")) for c in CONFIGS]
+
+
 def overrides(ctrl, limits, duration, extra=()):
     base, joint = limits
     return [f"controller.name={ctrl}", "controller.params.gain_set=tuned", f"duration_s={duration}",
@@ -111,7 +115,7 @@ def run(runs, request):
     return runs[cfg]
 
 
-@pytest.mark.parametrize("run", CONFIGS, ids=_ids, indirect=True)
+@pytest.mark.parametrize("run", PARAMS, indirect=True)
 def test_no_divergence_and_momentum_removed(run):
     assert run["status"] == "completed" and run["t_end"] == pytest.approx(DURATION)
     L = run["L"]
@@ -119,20 +123,20 @@ def test_no_divergence_and_momentum_removed(run):
     assert 1.0 - abs(L[-1]) / abs(L[0]) >= 0.99
 
 
-@pytest.mark.parametrize("run", CONFIGS, ids=_ids, indirect=True)
+@pytest.mark.parametrize("run", PARAMS, indirect=True)
 def test_momentum_never_above_initial(run):
     L = run["L"]
     assert np.max(np.abs(L)) <= 1.02 * abs(L[0])
 
 
-@pytest.mark.parametrize("run", CONFIGS, ids=_ids, indirect=True)
+@pytest.mark.parametrize("run", PARAMS, indirect=True)
 def test_base_attitude_bounded(run):
     theta = run["theta"]
     bound = BASE_RATE0 * run["gains"].T_d / 2 + TRACKING_BOUND
     assert np.max(np.abs(theta)) <= bound
 
 
-@pytest.mark.parametrize("run", CONFIGS, ids=_ids, indirect=True)
+@pytest.mark.parametrize("run", PARAMS, indirect=True)
 def test_limits_respected_and_switching_gains_bounded(run):
     u, lim = run["u"], run["limit"]
     assert np.all(np.abs(u) <= lim)
@@ -143,8 +147,8 @@ def test_limits_respected_and_switching_gains_bounded(run):
         assert np.all(k <= k_max)
 
 
-@pytest.mark.parametrize("run", [c for c in CONFIGS if c[0] == "detumble" and c[2][0] is not None],
-                         ids=_ids, indirect=True)
+@pytest.mark.parametrize("run", [p for p in PARAMS if p.values[0][0] == "detumble" and p.values[0][2][0] is not None],
+                         indirect=True)
 def test_planned_detumble_time_and_warning(run):
     """The slowest T_d = 1.875 |L0| / (0.8 tau_b) with L0 from MuJoCo at t = 0 (for the nominal
     target the base axis binds: its p0 = L0 is the largest), named in the warning at

@@ -62,12 +62,14 @@ def derivation():
     return derive, derive.derive()
 
 
+@pytest.mark.xdist_group("reduced-model-derivation")  # (the derivation: once, on one worker)
 def test_hill_lagrangian_reproduces_cw_equations_exactly(derivation):
     """Euler-Lagrange of m (1/2 |r' + w ez x r|^2 + w^2/2 (2x^2 - y^2 - z^2)) == m * CW, exactly."""
     derive, _ = derivation
     assert all(e == 0 for e in derive.point_mass_cw_residual())
 
 
+@pytest.mark.xdist_group("reduced-model-derivation")  # (the derivation: once, on one worker)
 def test_lagrange_minus_dalembert_is_the_reel_flux(derivation):
     """Independent Newton-Euler (d'Alembert with CW accelerations of every element) agrees with
     Lagrange up to the reel flux (rho l'^2/2, 0, 0), exactly (symbolic)."""
@@ -76,6 +78,7 @@ def test_lagrange_minus_dalembert_is_the_reel_flux(derivation):
     derive.check_compact_form(der)  # the documented closed form is the derived model
 
 
+@pytest.mark.xdist_group("reduced-model-derivation")  # (the derivation: once, on one worker)
 def test_generated_code_is_current(derivation):
     """The generated module is what the derivation prints now (regenerate if this fails)."""
     derive, der = derivation
