@@ -523,8 +523,10 @@ def _main(argv) -> int:
             os.environ["MUJOCO_GL"] = "egl"
         return int(args.fn(args) or 0)
     except TsrsimError as exc:
-        if SIGNALS_SEEN and exc.exit_code != EXIT_INTERRUPTED:  # (a C extension turned the interrupt into its own error: a pybind11 call's
-            print("tsrsim: interrupted", file=sys.stderr)  # "incompatible function arguments")
+        # A C extension may turn the interrupt into its own error (a pybind11 call's "incompatible
+        # function arguments", then a bad scenario key): reported as the interrupt it was.
+        if SIGNALS_SEEN and exc.exit_code != EXIT_INTERRUPTED:
+            print("tsrsim: interrupted", file=sys.stderr)
             return EXIT_INTERRUPTED
         print(f"tsrsim: {exc}", file=sys.stderr)
         return exc.exit_code
