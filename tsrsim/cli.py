@@ -7,6 +7,7 @@ that point); 2 bad input (scenario, controller, log) with one clear message;
 from __future__ import annotations
 
 import argparse
+import gc
 import json
 import os
 import sys
@@ -381,6 +382,12 @@ _LOG_READERS = ("summary", "plot", "replay")
 SIGNALS_SEEN: list[int] = []
 
 
+def _interrupted() -> int:
+    """The interrupt's one line; its exit code."""
+    print("tsrsim: interrupted", file=sys.stderr)
+    return EXIT_INTERRUPTED
+
+
 def _on_sigint(signum, frame):
     SIGNALS_SEEN.append(signum)
     raise KeyboardInterrupt
@@ -425,9 +432,8 @@ def main(argv=None) -> int:
 
     main_thread = threading.current_thread() is threading.main_thread()
     if argv is None:  # the process's own command: the collector seldom during start-up's imports
-        import gc  # (numba's ~1e6 objects made each full collection cost; measured: -10 % CPU of a
-        # short run, as with the collector off; docs/decisions/0418-collector-in-the-cli.md)
-
+        # (numba's ~1e6 objects made each full collection cost; measured: -10 % CPU of a short
+        # run, as with the collector off; docs/decisions/0418-collector-in-the-cli.md)
         gc.set_threshold(20_000, 20, 100)
     SIGNALS_SEEN.clear()
     sigint_before = signal.getsignal(signal.SIGINT) if main_thread else None
@@ -464,8 +470,7 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:  # (arrived between _main's handlers and here)
             code = None
         if code is None or (code == EXIT_OK and (swallowed or late or dropped() > dropped_before)):
-            print("tsrsim: interrupted", file=sys.stderr)
-            code = EXIT_INTERRUPTED
+            code = _interrupted()
     finally:
         # The process's own command, ended: later signals are ignored (the code is decided; a
         # default action now would turn exit 130 into 143 or a traceback, and the interpreter's
@@ -473,10 +478,9 @@ def main(argv=None) -> int:
         # Called with argv (in-process), the caller's handlers are put back. An interrupt
         # while they are put back is dropped (once ending, the code is decided).
         ending = argv is None
-        if ending:  # the interpreter's exit collects every object left (numba's, MuJoCo's):
-            import gc  # ~0.2-0.6 s of CPU for nothing; frozen objects are skipped by it
-
-            gc.freeze()  # (files and the log are closed by now; atexit handlers still run)
+        if ending:  # the interpreter's exit collects every object left (numba's, MuJoCo's): ~0.2-0.6 s
+            gc.freeze()  # of CPU for nothing; frozen objects are skipped by it (files and the log are
+            # closed by now; atexit handlers still run)
         try:
             sys.unraisablehook = hook
             for sig, handler in previous.items():
@@ -487,8 +491,7 @@ def main(argv=None) -> int:
         except KeyboardInterrupt:
             pass
     if code == EXIT_OK and late:  # (marked while the handlers were put back)
-        print("tsrsim: interrupted", file=sys.stderr)
-        code = EXIT_INTERRUPTED
+        code = _interrupted()
     return code
 
 
@@ -526,36 +529,30 @@ def _main(argv) -> int:
         # A C extension may turn the interrupt into its own error (a pybind11 call's "incompatible
         # function arguments", then a bad scenario key): reported as the interrupt it was.
         if SIGNALS_SEEN and exc.exit_code != EXIT_INTERRUPTED:
-            print("tsrsim: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return _interrupted()
         print(f"tsrsim: {exc}", file=sys.stderr)
         return exc.exit_code
     except KeyboardInterrupt:
-        print("tsrsim: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except ImportError as exc:  # Ctrl-C inside a C extension's import arrives as its ImportError
         if not _caused_by_interrupt(exc):
             raise
-        print("tsrsim: interrupted", file=sys.stderr)
-        return EXIT_INTERRUPTED
+        return _interrupted()
     except BrokenPipeError:
         return EXIT_OK
     except SystemExit as exc:
         if isinstance(exc.code, int) and exc.code > 128:  # a Terminated from a run's handler
-            print("tsrsim: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return _interrupted()
         raise
     except OSError as exc:  # a path the OS refuses (an output folder on a read-only disk, ...)
         if SIGNALS_SEEN:
-            print("tsrsim: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return _interrupted()
         where = f"{exc.filename}: " if exc.filename else ""
         print(f"tsrsim: {where}{exc.strerror or _one_line(exc)}", file=sys.stderr)
         return EXIT_INPUT
     except (KeyError, TypeError, ValueError, IndexError, AttributeError) as exc:
         if SIGNALS_SEEN:
-            print("tsrsim: interrupted", file=sys.stderr)
-            return EXIT_INTERRUPTED
+            return _interrupted()
         if command not in _LOG_READERS:
             raise
         logs = [a for a in (argv or []) if a.endswith(".mcap")]

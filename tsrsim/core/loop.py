@@ -497,6 +497,13 @@ class Simulation:
         )
 
 
+def _status_of(exc: BaseException) -> str:
+    """The log's end status of a run that ``exc`` stopped: interrupted (Ctrl-C, SIGTERM/SIGHUP) or failed."""
+    from tsrsim.io.log import Terminated
+
+    return "interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed"
+
+
 def _stopped(action=None) -> bool:
     """The step of a run that has stopped: nothing more happens."""
     return False
@@ -585,9 +592,7 @@ class Run:
             self.meas = measure(0.0)
             self._bind_step()
         except BaseException as exc:
-            from tsrsim.io.log import Terminated
-
-            self._close("interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed")
+            self._close(_status_of(exc))
             raise
 
     def _bind_step(self) -> None:
@@ -702,9 +707,7 @@ class Run:
             if last_state:
                 self.end()
         except BaseException as exc:
-            from tsrsim.io.log import Terminated
-
-            self._close("interrupted" if isinstance(exc, (KeyboardInterrupt, Terminated)) else "failed")
+            self._close(_status_of(exc))
             raise
         return self._close(self.status if self.error is not None else status)
 

@@ -30,7 +30,7 @@ from dm_control.rl import control
 import dm_env
 from dm_env import specs
 
-from tsrsim.core.loop import Run, Simulation
+from tsrsim.core.loop import CONTROLLER_TIMEOUT_S, Run, Simulation
 from tsrsim.errors import SimulationError
 
 #: the controller name an episode's log carries when the agent's action is the command
@@ -165,9 +165,9 @@ class Runner:
             path = Path(str(self.log_path).format(episode=self.episode))
             self.last_log_path = path
         # (agent-only: the controller is the agent's stand-in, no law to watch: no watchdog thread)
-        timeout = {} if self.residual else {"controller_timeout_s": None}
+        timeout = CONTROLLER_TIMEOUT_S if self.residual else None
         self.run = self.sim.start(path, None, residual=self.residual, initialize=self._perturb, stream=self.episode,
-                                  commands=self._command_log, **timeout)
+                                  commands=self._command_log, controller_timeout_s=timeout)
         if self.run.error is not None:  # a bad initial state: the episode is over
             self.run.finish()
         self.task.reset(self)

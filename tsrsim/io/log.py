@@ -325,7 +325,6 @@ class _Sink:
         self._pos = 0
         self._queue: queue.Queue = queue.Queue(max_blocks)
         self.error: BaseException | None = None
-        self.written = 0  # bytes on their way to the OS so far (the thread's progress)
         self.writing_since: float | None = None  # monotonic time the thread entered its current write
         self._give_up = give_up
         self._thread = threading.Thread(target=self._run, name="tsrsim-log-writer", daemon=True)
@@ -337,7 +336,6 @@ class _Sink:
                 self.writing_since = time.monotonic()
                 _write(self._file, block)
                 self.writing_since = None
-                self.written += len(block)
         except BaseException as exc:  # noqa: BLE001 - reported to the simulation's thread
             self.error = exc
         finally:
