@@ -336,6 +336,31 @@ def test_a_hung_disk_does_not_keep_ctrl_c_waiting(tmp_path):
     assert elapsed < 3.0, elapsed  # STALL_TIMEOUT_S (1 s) inside one write, then it gives up
 
 
+def test_a_writer_thread_waiting_for_the_cpu_is_not_a_hung_disk(tmp_path, monkeypatch):
+    """Found on a loaded machine (CI): after a signal, a writer thread that had not been
+    scheduled for over STALL_TIMEOUT_S was taken for a hung disk and the log abandoned. Here
+    the thread is held 1.5 s between taking a block and writing it (outside any write): the
+    close waits for it and the file is complete; a stall is one write under way that long."""
+    import tsrsim.io.log as L
+
+    real_write, held = L._write, []
+
+    def late_write(f, data):  # (the hold counts as not yet writing: writing_since is reset)
+        if not held:
+            held.append(1)
+            L_sink.writing_since = None
+            time.sleep(1.5 * L.STALL_TIMEOUT_S)
+            L_sink.writing_since = time.monotonic()
+        real_write(f, data)
+
+    monkeypatch.setattr(L, "_write", late_write)
+    path = tmp_path / "slow.bin"
+    L_sink = L._Sink(str(path), give_up=lambda: True)  # (a signal has come)
+    L_sink.write(b"x" * 1000)
+    L_sink.close()  # raised _Stalled when "no progress for 1 s" was the rule
+    assert held and path.read_bytes() == b"x" * 1000
+
+
 # --------------------------------------------------------------------------- memory, API
 def test_summary_of_a_300_s_log_reads_in_bounded_memory(tmp_path):
     path = tmp_path / "long.mcap"
