@@ -290,12 +290,13 @@ def test_an_agent_episode_runs_no_watchdog_thread_and_a_residual_one_does():
     under the watchdog as `tsrsim run` does."""
     import threading
 
-    def watchdogs():
-        return [t for t in threading.enumerate() if t.name == "tsrsim-controller-watchdog"]
+    def watchdogs():  # (another test's, still alive in this process, were there before: not counted)
+        return {t for t in threading.enumerate() if t.name == "tsrsim-controller-watchdog"}
 
     for residual, expected in ((False, 0), (True, 1)):
+        before = watchdogs()
         env = envs.make_dm_env("detumble", duration=0.05, residual=residual)
         env.reset()
         env.step(np.zeros(env.action_spec().shape))
-        assert len(watchdogs()) == expected, residual
+        assert len(watchdogs() - before) == expected, residual
         env.close()
