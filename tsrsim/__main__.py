@@ -1,4 +1,6 @@
-"""``python -m tsrsim`` is the ``tsrsim`` command."""
+"""``python -m tsrsim`` and the installed ``tsrsim`` command (its entry point is :func:`main`
+here, not ``tsrsim.cli.main``: an interrupt while the command line's modules are imported is
+then reported like any other, exit 130 and one line)."""
 import signal
 import sys
 
@@ -7,26 +9,33 @@ def _interrupted(signum, frame):  # (until tsrsim.cli.main installs its own)
     raise KeyboardInterrupt
 
 
-for _name in ("SIGTERM", "SIGHUP"):
-    if hasattr(signal, _name):
-        signal.signal(getattr(signal, _name), _interrupted)
-try:
-    from tsrsim.cli import main
-except KeyboardInterrupt:  # Ctrl-C / SIGTERM during the first imports: one line, exit 130
-    print("tsrsim: interrupted", file=sys.stderr)
-    sys.exit(130)
-except ImportError as _exc:  # (the same inside a C extension's import)
-    _cause = _exc
-    while _cause is not None and not isinstance(_cause, KeyboardInterrupt):
-        _cause = _cause.__cause__ or _cause.__context__
-    if _cause is None:
-        raise
-    print("tsrsim: interrupted", file=sys.stderr)
-    sys.exit(130)
+def _caused_by_an_interrupt(exc: BaseException) -> bool:
+    while exc is not None and not isinstance(exc, KeyboardInterrupt):
+        exc = exc.__cause__ or exc.__context__
+    return exc is not None
 
-try:
-    _code = main()
-except KeyboardInterrupt:  # (between the import and main's own handlers)
-    print("tsrsim: interrupted", file=sys.stderr)
-    _code = 130
-sys.exit(_code)
+
+def main() -> None:
+    for name in ("SIGTERM", "SIGHUP"):
+        if hasattr(signal, name):
+            signal.signal(getattr(signal, name), _interrupted)
+    try:
+        from tsrsim.cli import main as cli_main
+    except KeyboardInterrupt:  # Ctrl-C / SIGTERM during the first imports: one line, exit 130
+        print("tsrsim: interrupted", file=sys.stderr)
+        sys.exit(130)
+    except ImportError as exc:  # (the same inside a C extension's import)
+        if not _caused_by_an_interrupt(exc):
+            raise
+        print("tsrsim: interrupted", file=sys.stderr)
+        sys.exit(130)
+    try:
+        code = cli_main()
+    except KeyboardInterrupt:  # (between the import and main's own handlers)
+        print("tsrsim: interrupted", file=sys.stderr)
+        code = 130
+    sys.exit(code)
+
+
+if __name__ == "__main__":
+    main()

@@ -535,7 +535,7 @@ def _main(argv) -> int:
     except KeyboardInterrupt:
         return _interrupted()
     except ImportError as exc:  # Ctrl-C inside a C extension's import arrives as its ImportError
-        if not _caused_by_interrupt(exc):
+        if not (SIGNALS_SEEN or _caused_by_interrupt(exc)):  # (numba's init replaces the cause)
             raise
         return _interrupted()
     except BrokenPipeError:

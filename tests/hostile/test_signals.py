@@ -346,3 +346,68 @@ def test_a_signal_met_outside_a_closing_function_still_interrupts(tmp_path):
     finally:
         w.close()
     assert not read_log(out).truncated
+
+
+_AT_IMPORT = """
+import importlib.abc, importlib.metadata, runpy, signal, sys
+target, package, how = sys.argv.pop(1), sys.argv.pop(1), sys.argv.pop(1)
+class AtImport(importlib.abc.MetaPathFinder):  # Ctrl-C at the first import of `target`
+    def find_spec(self, name, path, target_=None):
+        if name == target:
+            sys.meta_path.remove(self)
+            spec = getattr(sys.modules.get(package), "__spec__", None)
+            inside = package == "-" or getattr(spec, "_initializing", False)  # (- : no package to be inside)
+            print(f"inside {package}" if inside else "elsewhere", flush=True)
+            signal.raise_signal(signal.SIGINT)
+        return None
+sys.meta_path.insert(0, AtImport())
+if how == "script":  # as the installed console script does
+    (entry,) = importlib.metadata.entry_points(group="console_scripts", name="tsrsim")
+    sys.exit(entry.load()())
+runpy.run_module("tsrsim", run_name="__main__", alter_sys=True)
+"""
+
+
+@pytest.mark.parametrize("target, package, how", [("uuid", "orjson", "-m"), ("numba._devicearray", "numba", "-m"),
+                                                  ("tsrsim.cli", "-", "script")],
+                         ids=["orjson_segfault", "numba_traceback", "console_script"])
+def test_ctrl_c_inside_an_extensions_init_is_exit_130_one_line(tmp_path, target, package, how):
+    """Ctrl-C at imports that were not exit 130 with one line: orjson's init imports uuid
+    (datetime, dataclasses, json: imported before by then) and uses the result unchecked, a
+    SIGSEGV (exit -11, nothing on stderr; found by the offset test below in CI); numba's
+    _dispatcher init printed a traceback; the console script imported tsrsim.cli outside any
+    handler. Fixed by importing orjson and numba with interrupts held (tsrsim.io.held) and the
+    script's entry point tsrsim.__main__:main (docs/decisions/0419-...)."""
+    proc = subprocess.run([sys.executable, "-c", _AT_IMPORT, target, package, how, "run", "detumble", "--duration",
+                           "0.5", "--out", str(tmp_path / "x.mcap"), "--quiet"], capture_output=True, text=True,
+                          env=ENV, timeout=120)
+    assert proc.stdout.splitlines()[:1] == [f"inside {package}"], proc.stdout  # (the case is the one meant)
+    assert proc.returncode == 130, (proc.returncode, proc.stderr)
+    assert_one_line(proc.stderr)
+
+
+def test_signals_held_delivers_each_held_signal_once_at_the_end_of_the_block():
+    from tsrsim.io.held import signals_held
+
+    seen = []
+    previous = signal.signal(signal.SIGTERM, lambda signum, frame: seen.append(signum))
+    try:
+        after = []
+        with pytest.raises(KeyboardInterrupt):
+            with signals_held():
+                signal.raise_signal(signal.SIGINT)
+                signal.raise_signal(signal.SIGTERM)
+                signal.raise_signal(signal.SIGTERM)
+                for _ in range(1000):  # (bytecode, where a pending signal would be handled)
+                    after.append(None)
+                assert seen == []
+        assert len(after) == 1000  # the block ran to its end
+        assert seen == [signal.SIGTERM]  # delivered after the block, once
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # handlers put back
+        assert signal.getsignal(signal.SIGTERM) is not previous
+        with pytest.raises(KeyboardInterrupt):  # and outside a block a signal is raised at once
+            signal.raise_signal(signal.SIGINT)
+            after.append(None)
+        assert len(after) == 1000
+    finally:
+        signal.signal(signal.SIGTERM, previous)

@@ -36,7 +36,10 @@ from pathlib import Path
 import mujoco
 import numpy as np
 
-import numba
+from tsrsim.io.held import signals_held
+
+with signals_held():  # (an interrupt inside numba's C init is printed there as a traceback: tsrsim.io.held)
+    import numba
 
 import controllers
 from tsrsim import __version__

@@ -46,7 +46,6 @@ import time
 from typing import Any, Iterable, Iterator
 
 import numpy as np
-import orjson
 from mcap.exceptions import McapError
 from mcap.opcode import Opcode
 from mcap.data_stream import ReadDataStream
@@ -58,6 +57,10 @@ from mcap.writer import CompressionType, Writer
 from tsrsim.errors import LogAbandoned, LogFieldError, LogError, LogWriteError, OutputError
 from tsrsim.io.closing import closing, in_closing
 from tsrsim.io.foxglove import FRAME_TRANSFORMS_SCHEMA, SCENE_UPDATE_SCHEMA, frame_transforms_message
+from tsrsim.io.held import signals_held
+
+with signals_held():  # (an interrupt inside orjson's init is a segfault: tsrsim.io.held)
+    import orjson
 
 __all__ = ["Columns", "FRAME_TRANSFORMS_SCHEMA", "RUN_EPOCH_NS", "SCENE_UPDATE_SCHEMA", "LogReader", "LogWriter",
            "STALL_TIMEOUT_S", "Terminated", "install_sigterm_handler", "read_log", "sim_ns"]
