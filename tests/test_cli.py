@@ -185,3 +185,12 @@ def test_a_warning_is_one_line_without_source(tmp_path):
     warned = [ln for ln in lines if ln.startswith("tsrsim: warning: ")]
     assert len(warned) == 1 and "feasible T_d" in warned[0], proc.stderr
     assert len(lines) == 1, proc.stderr  # nothing else: no source line, no traceback
+
+
+def test_the_run_line_prints_a_real_time_factor_below_one_with_its_digits():
+    """A 0.1 s run that takes 0.8 s printed '(0x real time)'; now two significant digits below
+    10x, whole numbers from there."""
+    from tsrsim.cli import _times
+
+    assert [_times(f) for f in (0.125, 0.0123, 2.5, 9.96, 42.4, 343.2)] == ["0.12x", "0.012x", "2.5x", "10x", "42x",
+                                                                          "343x"]

@@ -96,6 +96,12 @@ def _controller_timeout() -> float | None:
         raise TsrsimError(str(exc)) from None
 
 
+def _times(factor: float) -> str:
+    """A real-time factor as the run line prints it: whole numbers from 10x, two significant
+    digits below (a 0.1 s run's 0.13x, not 0x)."""
+    return f"{factor:.0f}x" if factor >= 10 or factor != factor else f"{factor:.2g}x"
+
+
 def cmd_run(args) -> int:
     from tsrsim.analysis.summary import format_table
 
@@ -125,7 +131,7 @@ def cmd_run(args) -> int:
             video.close()
     print(f"scenario {sc.name} | controller {sc.controller.name} | {result.status} at t = {result.t_end:.3f} s "
           f"| {result.n_control_steps} control steps in {result.wall_time_s:.2f} s wall "
-          f"({result.realtime_factor:.0f}x real time)")
+          f"({_times(result.realtime_factor)} real time)")
     if video is not None:
         left_out = f" (without {', '.join(video.skipped_overlays)}: tsrsim render of the log draws them)" \
             if video.skipped_overlays else ""
