@@ -2,7 +2,12 @@
 targets: parallel efficiency >= 90 % on 2 workers against 1; overhead per sample <= 0.1 s beyond
 its simulation on the local engine, <= 0.3 s on Ray).
 
-    python benchmarks/bench_campaign.py [--samples 100] [--duration 30.0] [--repeats 2] [--engines local,ray]
+    python benchmarks/bench_campaign.py [--samples 100] [--duration 30.0] [--repeats 2] [--engines local,ray,ray-running]
+
+Engines: ``local`` and ``ray`` as ``tsrsim campaign run`` uses them (a local Ray cluster started
+and stopped by the campaign: its start, about 5 s here, is in the wall time), and
+``ray-running``: Ray on a cluster started before the campaign with its workers warm (one
+untimed task each), as a campaign on a standing cluster (``--address``) runs.
 
 The campaign: the detumble with its target mass dispersed (``--duration`` s runs, logs off),
 ``--samples`` samples, run ``--repeats`` times per (engine, workers) in fresh output folders,
@@ -49,7 +54,8 @@ metrics: [momentum_reduction]
 """
 
 TARGET_EFFICIENCY = 0.90
-TARGET_OVERHEAD_S = {"local": 0.1, "ray": 0.3}
+TARGET_OVERHEAD_S = {"local": 0.1, "ray": 0.3, "ray-running": 0.3}
+RUNNING = "ray-running"  # Ray on a cluster started before the campaign (as with --address), workers warm
 
 
 def _children_cpu() -> float:
@@ -61,11 +67,26 @@ def _one(camp, engine: str, workers: int) -> dict:
     from tsrsim.campaign import run_campaign
     from tsrsim.campaign.store import read_results
 
-    with tempfile.TemporaryDirectory() as d:
-        cpu0 = _children_cpu()
-        res = run_campaign(camp, Path(d) / "out", engine=engine, workers=workers)
-        cpu = _children_cpu() - cpu0  # (the local engine's workers are joined: their CPU is in)
-        busy = sum(read_results(res.out).column("wall_time_s").to_pylist())
+    running = engine == RUNNING
+    if running:  # a cluster started before the campaign, its workers warm (one task each, untimed)
+        import dataclasses
+
+        import ray
+
+        from tsrsim.campaign.runner import init_ray
+
+        init_ray(workers)
+        with tempfile.TemporaryDirectory() as d:
+            run_campaign(dataclasses.replace(camp, samples=workers), Path(d) / "warm", engine="ray", workers=workers)
+    try:
+        with tempfile.TemporaryDirectory() as d:
+            cpu0 = _children_cpu()
+            res = run_campaign(camp, Path(d) / "out", engine="ray" if running else engine, workers=workers)
+            cpu = _children_cpu() - cpu0  # (the local engine's workers are joined: their CPU is in)
+            busy = sum(read_results(res.out).column("wall_time_s").to_pylist())
+    finally:
+        if running:
+            ray.shutdown()
     out = {"wall": res.wall_time_s, "over": (res.wall_time_s * workers - busy) / res.n_rows}
     if engine == "local":
         out["cpu"] = cpu
@@ -82,7 +103,7 @@ def main() -> None:
     ap.add_argument("--samples", type=int, default=100)
     ap.add_argument("--duration", type=float, default=30.0)
     ap.add_argument("--repeats", type=int, default=2)
-    ap.add_argument("--engines", default="local,ray")
+    ap.add_argument("--engines", default="local,ray,ray-running")
     args = ap.parse_args()
     from tsrsim.campaign import load_campaign
 
@@ -96,7 +117,7 @@ def main() -> None:
     runs: dict[tuple[str, int], list[dict]] = {}
     engines = []
     for engine in args.engines.split(","):
-        if engine == "ray":
+        if engine.startswith("ray"):
             try:
                 import ray  # noqa: F401
             except ImportError:

@@ -147,30 +147,39 @@ def _local(todo: list[dict], workers: int):
                 proc.join()
 
 
-def _ray(todo: list[dict], workers: int, address: str | None):
+def init_ray(workers: int, address: str | None = None) -> bool:
+    """Start a local Ray cluster of ``workers`` CPUs for campaign tasks (or join the one at
+    ``address``) unless Ray is initialised already; whether it was started here."""
     try:
         import ray
     except ImportError:
         raise TsrsimError("--engine ray needs Ray: pip install 'tsrsim[ray]'") from None
-    started = not ray.is_initialized()
-    if started:
-        import os
+    if ray.is_initialized():
+        return False
+    import os
 
-        # Workers of a local cluster import tsrsim from where the driver does.
-        path = os.pathsep.join(p for p in sys.path if p)
-        kwargs = {"address": address} if address else {"num_cpus": workers}
-        if not address:
-            # Ray runs its workers 15 nice levels below the driver (to keep a busy driver
-            # responsive); a campaign's driver only waits, its workers are the work: they run
-            # at the driver's priority, as the local engine's do (docs/decisions/0357).
-            os.environ.setdefault("RAY_worker_niceness", "0")
-        try:
-            ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
-                     runtime_env={"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": "egl"}} if not address else None,
-                     **kwargs)
-        except Exception as exc:  # (Ray raises plain Exceptions, ConnectionErrors, ...)
-            where = f"join the Ray cluster at {address}" if address else "start a local Ray cluster"
-            raise EngineError(f"--engine ray: could not {where}: {str(exc).splitlines()[0]}") from None
+    # Workers of a local cluster import tsrsim from where the driver does.
+    path = os.pathsep.join(p for p in sys.path if p)
+    kwargs = {"address": address} if address else {"num_cpus": workers}
+    if not address:
+        # Ray runs its workers 15 nice levels below the driver (to keep a busy driver
+        # responsive); a campaign's driver only waits, its workers are the work: they run
+        # at the driver's priority, as the local engine's do (docs/decisions/0357).
+        os.environ.setdefault("RAY_worker_niceness", "0")
+    try:
+        ray.init(include_dashboard=False, log_to_driver=False, logging_level="ERROR",
+                 runtime_env={"env_vars": {"PYTHONPATH": path, "MUJOCO_GL": "egl"}} if not address else None,
+                 **kwargs)
+    except Exception as exc:  # (Ray raises plain Exceptions, ConnectionErrors, ...)
+        where = f"join the Ray cluster at {address}" if address else "start a local Ray cluster"
+        raise EngineError(f"--engine ray: could not {where}: {str(exc).splitlines()[0]}") from None
+    return True
+
+
+def _ray(todo: list[dict], workers: int, address: str | None):
+    started = init_ray(workers, address)
+    import ray
+
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
     pending: list = []
     queue = list(todo)
