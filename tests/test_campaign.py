@@ -267,3 +267,34 @@ def test_store_keeps_columns_a_first_row_lacks_and_merges_in_sample_order(tmp_pa
     assert t.column("sample").to_pylist() == [0, 1, 3]
     assert t.column("metric.m").to_pylist() == [2.5, 5.0, None]  # int and float: float
     assert t.column("metric.ok").to_pylist() == [False, True, None]
+
+
+def test_store_merges_block_by_block_from_many_parts_the_last_row_of_each_sample(tmp_path, monkeypatch):
+    """The merge streams (blocks of MERGE_BLOCK rows from a cache of a few parts): many one-row
+    parts out of order, a sample written twice (the later row wins), blocks of 3 rows, and
+    a column whose kinds differ between parts (int and float: float; with text: text)."""
+    import random
+
+    from tsrsim.campaign import store as store_mod
+    from tsrsim.campaign.store import ResultStore, read_results
+
+    monkeypatch.setattr(store_mod, "MERGE_BLOCK", 3)
+    rng = random.Random(3)
+    order = list(range(40))
+    rng.shuffle(order)
+    rows = [{"sample": i, "seed": i, "status": "completed", "error": None, "success": i % 3 == 0, "t_end_s": 1.0,
+             "set.k": float(i), "metric.m": i if i % 2 else i + 0.5, "metric.t": "x" if i == 7 else i,
+             "wall_time_s": 0.1} for i in order]
+    rows.append({**rows[5], "metric.m": -1.0, "success": True})  # the same sample again: this row wins
+    st = ResultStore(tmp_path, flush_rows=1)
+    for r in rows:
+        st.add(r)
+    assert st.merge(["k"]) == 40
+    t = read_results(tmp_path)
+    expected = {r["sample"]: r for r in rows}  # (later rows replace earlier ones)
+    assert t.column("sample").to_pylist() == list(range(40))
+    assert t.column("metric.m").type == "double"
+    assert t.column("metric.m").to_pylist() == [float(expected[i]["metric.m"]) for i in range(40)]
+    assert t.column("metric.t").to_pylist() == [str(expected[i]["metric.t"]) for i in range(40)]
+    assert t.column("success").to_pylist() == [expected[i]["success"] for i in range(40)]
+    assert st.successes() == sum(expected[i]["success"] for i in range(40))

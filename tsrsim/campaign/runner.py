@@ -262,9 +262,7 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
         if bar is not None:
             bar.close()
     n_rows = store.merge(set_cols)
-    from tsrsim.campaign.store import read_results
-
-    n_success = sum(bool(s) for s in read_results(out).column("success").to_pylist())
+    n_success = store.successes()
     wall = time.perf_counter() - t0
     meta.update({"finished": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "wall_time_s": wall, "samples_run": n_run,
                  "load_average_end": _machine()["load_average"]})

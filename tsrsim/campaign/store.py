@@ -45,6 +45,14 @@ class ResultStore:
             out.update(pq.read_table(f, columns=["sample"]).column("sample").to_pylist())
         return out
 
+    def successes(self) -> int:
+        """The number of successful samples in ``results.parquet`` (its one column read)."""
+        _, pq = _pa()
+        import pyarrow.compute as pc
+
+        column = pq.read_table(self.path, columns=["success"]).column("success")
+        return 0 if column.type == "null" else int(pc.sum(column).as_py() or 0)
+
     def add(self, row: dict) -> None:
         self._rows.append(row)
         if len(self._rows) >= self.flush_rows or time.monotonic() - self._last >= self.flush_s:
@@ -64,31 +72,105 @@ class ResultStore:
         self._rows, self._last = [], time.monotonic()
 
     def merge(self, set_columns: list[str]) -> int:
-        """Write ``results.parquet`` from everything so far (sample order; columns: the fixed
-        ones, ``set.*`` in the campaign's order, ``metric.*`` in order of first appearance,
-        ``wall_time_s`` last), then remove the parts. Returns the number of rows."""
+        """Write ``results.parquet`` from everything so far (sample order, a sample's last row;
+        columns: the fixed ones, ``set.*`` in the campaign's order, ``metric.*`` in order of
+        first appearance, ``wall_time_s`` last; one type per column as :func:`_schema` gives
+        it), then remove the parts. Returns the number of rows.
+
+        Streamed: the files' schemas and sample numbers first (8 bytes a row), then the table
+        in blocks of :data:`MERGE_BLOCK` rows, each from the few files that hold its samples
+        (a small cache of them): the driver's memory does not grow with the table
+        (docs/decisions/0352)."""
         self.flush()
         pa, pq = _pa()
-        rows: dict[int, dict] = {}
-        for f in self._files():
-            for r in pq.read_table(f).to_pylist():
-                rows[r["sample"]] = {k: v for k, v in r.items()}
-        ordered = [rows[i] for i in sorted(rows)]
+        import numpy as np
+
+        files = self._files()
+        if not files:  # (no sample done: a table with the columns and no row)
+            cols = FIXED + [f"set.{k}" for k in set_columns] + ["wall_time_s"]
+            tmp = self.out / ".results.parquet.tmp"
+            pq.write_table(_table(pa, cols, []), tmp)
+            os.replace(tmp, self.path)
+            return 0
+        kinds: dict[str, set] = {}
+        for f in files:
+            for field in pq.read_schema(f):
+                kinds.setdefault(field.name, set()).add(_kind(pa, field.type))
+        samples = [pq.read_table(f, columns=["sample"]).column("sample").to_numpy() for f in files]
+        start = np.cumsum([0] + [len(x) for x in samples])
+        samples = np.concatenate(samples)
+        # a sample's last row (later files and rows win), in sample order
+        _, first_in_rev = np.unique(samples[::-1], return_index=True)
+        take = len(samples) - 1 - first_in_rev
+        del samples, first_in_rev
+        source = np.searchsorted(start, take, side="right") - 1  # the file of each kept row
         metric_cols: dict[str, None] = {}
-        for r in ordered:
-            for k, v in r.items():
-                if k.startswith("metric.") and (v is not None or k not in metric_cols):
-                    metric_cols.setdefault(k, None)
+        used, first = np.unique(source, return_index=True)
+        for k in used[np.argsort(first)]:  # files in order of their first kept sample
+            metric_cols.update((c, None) for c in pq.read_schema(files[k]).names if c.startswith("metric."))
         cols = FIXED + [f"set.{k}" for k in set_columns] + list(metric_cols) + ["wall_time_s"]
-        table = _table(pa, cols, ordered)
+        schema = pa.schema([pa.field(c, _type_of(pa, kinds.get(c, set()))) for c in cols])
+        cache: dict[int, object] = {}  # file -> its table in the merged schema (the last few used)
         tmp = self.out / ".results.parquet.tmp"
-        pq.write_table(table, tmp)
+        with pq.ParquetWriter(tmp, schema) as writer:
+            for a in range(0, len(take), MERGE_BLOCK):
+                rows, where = take[a:a + MERGE_BLOCK], source[a:a + MERGE_BLOCK]
+                pieces, order = [], []
+                for k in np.unique(where):
+                    if k not in cache:
+                        if len(cache) >= 8:
+                            cache.pop(next(iter(cache)))
+                        t = pq.read_table(files[k])
+                        cache[k] = pa.Table.from_arrays(
+                            [_as(pa, t.column(c) if c in t.column_names else pa.nulls(t.num_rows), field.type)
+                             for c, field in zip(cols, schema)], schema=schema)
+                    mine = np.flatnonzero(where == k)
+                    pieces.append(cache[k].take(pa.array(rows[mine] - start[k])))
+                    order.append(mine)
+                block = pa.concat_tables(pieces).take(pa.array(np.argsort(np.concatenate(order), kind="stable")))
+                writer.write_table(block.combine_chunks())
         os.replace(tmp, self.path)
         for f in self.parts.glob("part-*.parquet"):
             f.unlink()
         if self.parts.exists() and not any(self.parts.iterdir()):
             self.parts.rmdir()
-        return len(ordered)
+        return len(take)
+
+
+MERGE_BLOCK = 1024  # rows of the merged table written at a time (a row group each; few files a block: a
+# small Arrow table costs tens of kB, whatever its rows)
+
+
+def _kind(pa, tp):
+    """The kind of Python value a part's column type holds (None: all null)."""
+    if tp == pa.null():
+        return None
+    return {pa.bool_(): bool, pa.int64(): int, pa.float64(): float}.get(tp, str)
+
+
+def _type_of(pa, kinds: set):
+    """A column's type across parts by :func:`_schema`'s rule on the kinds of their values
+    (each part's type is that rule on its own rows)."""
+    kinds = kinds - {None}
+    if not kinds:
+        return pa.null()
+    if kinds == {bool}:
+        return pa.bool_()
+    if kinds <= {int}:
+        return pa.int64()
+    if kinds <= {int, float}:
+        return pa.float64()
+    return pa.string()
+
+
+def _as(pa, column, tp):
+    """A part's column as type ``tp``: Arrow's cast, except to text from another type, which is
+    Python's ``str`` of each value as :func:`_table` writes it ("True", not Arrow's "true")."""
+    if column.type != tp:
+        if tp == pa.string() and column.type != pa.null():
+            return pa.array([None if v is None else str(v) for v in column.to_pylist()], type=tp)
+        column = column.cast(tp)
+    return column.combine_chunks() if isinstance(column, pa.ChunkedArray) else column
 
 
 def _table(pa, cols: list[str], rows: list[dict]):
