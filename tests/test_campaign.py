@@ -298,3 +298,23 @@ def test_store_merges_block_by_block_from_many_parts_the_last_row_of_each_sample
     assert t.column("metric.t").to_pylist() == [str(expected[i]["metric.t"]) for i in range(40)]
     assert t.column("success").to_pylist() == [expected[i]["success"] for i in range(40)]
     assert st.successes() == sum(expected[i]["success"] for i in range(40))
+
+
+@pytest.mark.parametrize("sampling", ["random", "lhs"])
+def test_tasks_made_in_chunks_are_the_tasks_of_the_whole_campaign(tmp_path, sampling):
+    """The driver makes the workers' tasks a chunk at a time (memory flat in the number of
+    samples): a sample's task is the same whichever chunk asks for it, also for a Latin
+    hypercube (whose strata span the whole campaign) and for the samples left by a resume."""
+    from tsrsim.campaign.runner import _tasks_in_chunks, tasks
+
+    p = _write(tmp_path, BASE.replace("samples: 6", "samples: 23") + f"""\
+sampling: {sampling}
+dispersions:
+  dual_arm.target.mass_kg: {{dist: uniform, low: 100.0, high: 300.0}}
+  dual_arm.target.inertia_kg_m2: {{dist: normal, mean: 100.0, std: 5.0}}
+""")
+    camp = load_campaign(p)
+    left = [i for i in range(23) if i % 4]  # (as after a resume)
+    whole = tasks(camp, left)
+    assert list(_tasks_in_chunks(camp, left, "none", None, chunk=5)) == whole
+    assert len({t["values"]["dual_arm.target.mass_kg"] for t in whole}) == len(left)

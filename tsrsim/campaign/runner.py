@@ -12,6 +12,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Iterator
 
 from tsrsim.campaign.sampling import samples
 from tsrsim.campaign.spec import Campaign
@@ -58,6 +59,14 @@ def tasks(camp: Campaign, indices, keep_logs: str = "none", log_dir: Path | None
     return [{**common, **s} for s in samples(camp, indices)]
 
 
+def _tasks_in_chunks(camp: Campaign, indices: list[int], keep_logs: str, log_dir: Path | None,
+                     chunk: int = 4096) -> Iterator[dict]:
+    """:func:`tasks` made ``chunk`` samples at a time (the driver holds a chunk, not the
+    campaign's every task; a sample's task does not depend on the others asked with it)."""
+    for a in range(0, len(indices), chunk):
+        yield from tasks(camp, indices[a:a + chunk], keep_logs, log_dir)
+
+
 def versions(engine: str) -> dict:
     from tsrsim.core.loop import versions as run_versions
 
@@ -94,7 +103,7 @@ def _check_folder(camp: Campaign, out: Path) -> None:
                           f"{old.get(key)!r} there, {new.get(key)!r} now); give another --out")
 
 
-def _local(todo: list[dict], workers: int):
+def _local(todo: Iterator[dict], n_todo: int, workers: int):
     """The samples on ``workers`` spawned processes; their rows in completion order.
 
     Not multiprocessing.Pool: its terminate() can hang for good when its worker handler
@@ -108,7 +117,7 @@ def _local(todo: list[dict], workers: int):
 
     ctx = mp.get_context("spawn")
     tasks_q, rows_q = ctx.SimpleQueue(), ctx.SimpleQueue()
-    n = max(1, min(workers, len(todo)))
+    n = max(1, min(workers, n_todo))
     procs = [ctx.Process(target=worker_loop, args=(tasks_q, rows_q), daemon=True) for _ in range(n)]
     for proc in procs:
         proc.start()
@@ -122,7 +131,7 @@ def _local(todo: list[dict], workers: int):
     finished = False
     try:
         feed(2 * n)
-        for _ in range(len(todo)):
+        for _ in range(n_todo):
             while rows_q.empty():
                 if not any(proc.is_alive() for proc in procs):
                     raise TsrsimError("campaign: every worker process ended before the campaign did "
@@ -176,18 +185,24 @@ def init_ray(workers: int, address: str | None = None) -> bool:
     return True
 
 
-def _ray(todo: list[dict], workers: int, address: str | None):
+def _ray(todo: Iterator[dict], workers: int, address: str | None):
     started = init_ray(workers, address)
     import ray
 
     remote = ray.remote(num_cpus=1, max_retries=0)(run_task)
     pending: list = []
-    queue = list(todo)
+    queue = iter(todo)
     limit = max(2 * workers, 2)
+    more = True
     try:
-        while queue or pending:
-            while queue and len(pending) < limit:
-                pending.append(remote.remote(queue.pop(0)))
+        while True:
+            while more and len(pending) < limit:
+                task = next(queue, None)
+                more = task is not None
+                if more:
+                    pending.append(remote.remote(task))
+            if not pending:
+                break
             ready, pending = ray.wait(pending, num_returns=1)
             for ref in ready:
                 yield ray.get(ref)
@@ -233,10 +248,10 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
     n_run = n_ok = 0
     bar = _bar(len(todo_idx)) if progress else None
     checked = False
-    todo = tasks(camp, todo_idx, keep_logs, log_dir)
+    todo = _tasks_in_chunks(camp, todo_idx, keep_logs, log_dir)  # (made as the workers take them)
     try:
-        if todo:
-            rows = _local(todo, workers) if engine == "local" else _ray(todo, workers, address)
+        if todo_idx:
+            rows = _local(todo, len(todo_idx), workers) if engine == "local" else _ray(todo, workers, address)
             # (closed in the finally below: ending the workers must not wait for the garbage collector)
             for row in rows:
                 if row["status"] == "interrupted":  # (a worker stopped from outside): no row, rerun on resume
@@ -257,7 +272,7 @@ def run_campaign(camp: Campaign, out: str | Path | None = None, *, engine: str =
         raise CampaignInterrupted(f"interrupted: {n_rows} of {camp.n_total} samples in {store.path}; "
                                   f"run the campaign again with --out {out} to run the rest") from None
     finally:
-        if todo:
+        if todo_idx:
             rows.close()  # the engine's workers ended (an interrupt, a bad metric, or the last row)
         if bar is not None:
             bar.close()
