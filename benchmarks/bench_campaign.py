@@ -76,9 +76,11 @@ def _one(camp, engine: str, workers: int) -> dict:
         from tsrsim.campaign.runner import init_ray
 
         init_ray(workers)
-        with tempfile.TemporaryDirectory() as d:
-            run_campaign(dataclasses.replace(camp, samples=workers), Path(d) / "warm", engine="ray", workers=workers)
     try:
+        if running:
+            with tempfile.TemporaryDirectory() as d:
+                run_campaign(dataclasses.replace(camp, samples=workers), Path(d) / "warm", engine="ray",
+                             workers=workers)
         with tempfile.TemporaryDirectory() as d:
             cpu0 = _children_cpu()
             res = run_campaign(camp, Path(d) / "out", engine="ray" if running else engine, workers=workers)

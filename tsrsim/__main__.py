@@ -9,12 +9,6 @@ def _interrupted(signum, frame):  # (until tsrsim.cli.main installs its own)
     raise KeyboardInterrupt
 
 
-def _caused_by_an_interrupt(exc: BaseException) -> bool:
-    while exc is not None and not isinstance(exc, KeyboardInterrupt):
-        exc = exc.__cause__ or exc.__context__
-    return exc is not None
-
-
 def main() -> None:
     for name in ("SIGTERM", "SIGHUP"):
         if hasattr(signal, name):
@@ -25,7 +19,9 @@ def main() -> None:
         print("tsrsim: interrupted", file=sys.stderr)
         sys.exit(130)
     except ImportError as exc:  # (the same inside a C extension's import)
-        if not _caused_by_an_interrupt(exc):
+        from tsrsim.errors import caused_by_interrupt  # (imported with the package already)
+
+        if not caused_by_interrupt(exc):
             raise
         print("tsrsim: interrupted", file=sys.stderr)
         sys.exit(130)

@@ -13,7 +13,7 @@ import os
 import sys
 from pathlib import Path
 
-from tsrsim.errors import TsrsimError
+from tsrsim.errors import TsrsimError, caused_by_interrupt
 
 EXIT_OK, EXIT_SIM, EXIT_INPUT, EXIT_INTERRUPTED = 0, 1, 2, 130
 
@@ -501,19 +501,6 @@ def main(argv=None) -> int:
     return code
 
 
-def _caused_by_interrupt(exc: BaseException) -> bool:
-    """Whether a KeyboardInterrupt is somewhere in ``exc``'s chain of causes (Ctrl-C inside a C
-    extension's initialisation: an ImportError caused by it, possibly wrapped in the importing
-    package's own ImportError)."""
-    seen = set()
-    while exc is not None and id(exc) not in seen:
-        if isinstance(exc, KeyboardInterrupt):
-            return True
-        seen.add(id(exc))
-        exc = exc.__cause__ or exc.__context__
-    return False
-
-
 def _main(argv) -> int:
     command = None
     try:
@@ -541,7 +528,7 @@ def _main(argv) -> int:
     except KeyboardInterrupt:
         return _interrupted()
     except ImportError as exc:  # Ctrl-C inside a C extension's import arrives as its ImportError
-        if not (SIGNALS_SEEN or _caused_by_interrupt(exc)):  # (numba's init replaces the cause)
+        if not (SIGNALS_SEEN or caused_by_interrupt(exc)):  # (numba's init replaces the cause)
             raise
         return _interrupted()
     except BrokenPipeError:

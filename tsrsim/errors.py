@@ -90,3 +90,16 @@ class OutputError(TsrsimError):
     the output folder, an input of the run, held by another run, or refused by the OS."""
 
     exit_code = 2
+
+
+def caused_by_interrupt(exc: BaseException) -> bool:
+    """Whether a KeyboardInterrupt is somewhere in ``exc``'s chain of causes (Ctrl-C inside a C
+    extension's initialisation: an ImportError caused by it, possibly wrapped in the importing
+    package's own ImportError)."""
+    seen = set()
+    while exc is not None and id(exc) not in seen:
+        if isinstance(exc, KeyboardInterrupt):
+            return True
+        seen.add(id(exc))
+        exc = exc.__cause__ or exc.__context__
+    return False

@@ -11,6 +11,7 @@ import json
 import sys
 import time
 from dataclasses import dataclass
+from itertools import islice
 from pathlib import Path
 from typing import Iterator
 
@@ -193,14 +194,9 @@ def _ray(todo: Iterator[dict], workers: int, address: str | None):
     pending: list = []
     queue = iter(todo)
     limit = max(2 * workers, 2)
-    more = True
     try:
         while True:
-            while more and len(pending) < limit:
-                task = next(queue, None)
-                more = task is not None
-                if more:
-                    pending.append(remote.remote(task))
+            pending.extend(remote.remote(task) for task in islice(queue, limit - len(pending)))
             if not pending:
                 break
             ready, pending = ray.wait(pending, num_returns=1)

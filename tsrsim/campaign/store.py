@@ -93,9 +93,14 @@ class ResultStore:
             os.replace(tmp, self.path)
             return 0
         kinds: dict[str, set] = {}
+        metrics_of: list[tuple] = []  # each file's metric columns (one tuple shared by the files alike)
+        shared: dict[tuple, tuple] = {}
         for f in files:
-            for field in pq.read_schema(f):
+            sc = pq.read_schema(f)
+            for field in sc:
                 kinds.setdefault(field.name, set()).add(_kind(pa, field.type))
+            names = tuple(c for c in sc.names if c.startswith("metric."))
+            metrics_of.append(shared.setdefault(names, names))
         samples = [pq.read_table(f, columns=["sample"]).column("sample").to_numpy() for f in files]
         start = np.cumsum([0] + [len(x) for x in samples])
         samples = np.concatenate(samples)
@@ -107,7 +112,7 @@ class ResultStore:
         metric_cols: dict[str, None] = {}
         used, first = np.unique(source, return_index=True)
         for k in used[np.argsort(first)]:  # files in order of their first kept sample
-            metric_cols.update((c, None) for c in pq.read_schema(files[k]).names if c.startswith("metric."))
+            metric_cols.update(dict.fromkeys(metrics_of[k]))
         cols = FIXED + [f"set.{k}" for k in set_columns] + list(metric_cols) + ["wall_time_s"]
         schema = pa.schema([pa.field(c, _type_of(pa, kinds.get(c, set()))) for c in cols])
         cache: dict[int, object] = {}  # file -> its table in the merged schema (the last few used)
@@ -149,8 +154,9 @@ def _kind(pa, tp):
 
 
 def _type_of(pa, kinds: set):
-    """A column's type across parts by :func:`_schema`'s rule on the kinds of their values
-    (each part's type is that rule on its own rows)."""
+    """A column's type from the kinds of its values (Python types; None: null only): bool,
+    int64, float64 for ints and floats mixed, else text. One rule for a part's rows
+    (:func:`_schema`) and across parts (the merge, from each part's type: :func:`_kind`)."""
     kinds = kinds - {None}
     if not kinds:
         return pa.null()
@@ -186,21 +192,7 @@ def _table(pa, cols: list[str], rows: list[dict]):
 def _schema(pa, cols: list[str], rows: list[dict]):
     """One type per column from its values (bool, int, float, str; int and float mixed -> float;
     all null -> null), so that the table's types do not depend on which part came first."""
-    fields = []
-    for c in cols:
-        kinds = {type(r.get(c)) for r in rows} - {type(None)}
-        if not kinds:
-            tp = pa.null()
-        elif kinds == {bool}:
-            tp = pa.bool_()
-        elif kinds <= {int}:
-            tp = pa.int64()
-        elif kinds <= {int, float}:
-            tp = pa.float64()
-        else:
-            tp = pa.string()
-        fields.append(pa.field(c, tp))
-    return pa.schema(fields)
+    return pa.schema([pa.field(c, _type_of(pa, {type(r.get(c)) for r in rows} - {type(None)})) for c in cols])
 
 
 def read_results(out: Path):

@@ -42,11 +42,11 @@ def signals_held():
         yield
         return
     held: list[int] = []
-    open_ = [True]
+    holding = True
     saved: dict[int, object] = {}
 
     def hold(signum, frame):
-        if open_[0]:
+        if holding:
             held.append(signum)
         else:  # (between the end of the block and the handler's return)
             _deliver(signum, saved[signum], frame)
@@ -63,7 +63,7 @@ def signals_held():
     try:
         yield
     finally:
-        open_[0] = False
+        holding = False
         for signum, handler in saved.items():
             signal.signal(signum, handler)
         error = None
