@@ -63,15 +63,6 @@ def _measurement(t, q, qd, qdd) -> JointMeasurement:
 
 
 @numba.njit(cache=True)
-def _dot(a, b):
-    """Sum of a_i b_i in index order (one summation order for every log path; BLAS may differ)."""
-    s = 0.0
-    for i in range(a.size):
-        s += a[i] * b[i]
-    return s
-
-
-@numba.njit(cache=True)
 def _log_kernel(row, t, u, qpos, qvel, linvel, angmom, cvel, com, Mq, idx, params):
     """One log row: /dual_arm/state (t, q, qd of the named joints), /dual_arm/command (t, u),
     /dual_arm/momentum (DualArmSystem.diagnostics: P (3), L (3), L_z, kinetic energy, target
@@ -94,7 +85,10 @@ def _log_kernel(row, t, u, qpos, qvel, linvel, angmom, cvel, com, Mq, idx, param
         row[r + 3 + j] = angmom[base, j]
         row[r + 10 + j] = com[base, j]
     row[r + 6] = angmom[base, 2]
-    row[r + 7] = 0.5 * _dot(qvel, Mq)
+    ke = 0.0  # qvel . M qvel in index order (not BLAS: one summation order for every log)
+    for i in range(qvel.size):
+        ke += qvel[i] * Mq[i]
+    row[r + 7] = 0.5 * ke
     row[r + 8] = cvel[target, 2]
     row[r + 9] = qpos[theta_adr] - params[1]
     row[r + 13] = t

@@ -547,16 +547,13 @@ def _analytic_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, 
 
 
 @numba.njit(cache=True)
-def _analytic_report_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib,
-                            evaluate, ref_src, active, penetration, force, point, wrench, ref,
+def _analytic_report_kernel(out, ref_src, active, penetration, force, point, wrench, ref,
                             n_contacts):  # pragma: no cover - jitted
-    """:meth:`AnalyticContact.report`'s arrays: evaluate (if asked), then fill the outputs.
-
-    The same arithmetic as the NumPy expressions it replaces: ``penetration = -delta`` where
-    active, else 0; ``wrench = (F_x, F_y, r_x F_y - r_y F_x) * active`` with ``r = point - ref``.
+    """:meth:`AnalyticContact.report`'s arrays from the evaluation ``out``: ``penetration =
+    -delta`` where active, else 0; ``wrench = (F_x, F_y, r_x F_y - r_y F_x) * active`` with
+    ``r = point - ref``. (It does not call :func:`_analytic_kernel`: a compiled caller would
+    compile a second copy of it, 3.3 s of a first run's 7.9 s.)
     """
-    if evaluate:
-        _analytic_kernel(tab, ftab, geom_xpos, geom_xmat, xipos, cvel, subtree_com, out, contrib)
     rx0, ry0, rz0 = ref_src[0], ref_src[1], ref_src[2]
     ref[0], ref[1], ref[2] = rx0, ry0, rz0
     for i in range(out.shape[0]):
@@ -824,7 +821,7 @@ class AnalyticContact:
         """The :class:`ContactReport` at the current state (``evaluate=False``: of the last evaluation)."""
         if data is not None and data is not self.data:
             raise ValueError("AnalyticContact.report: data is not the MjData this model is bound to")
-        # One kernel call: the evaluation (unless evaluate=False) and every report array.
+        # The evaluation (unless evaluate=False), then every report array in one kernel call.
         n = self.out.shape[0]
         ref = ref_out = np.empty(3)
         if reference_point_O is not None:  # the report keeps the caller's point (as an array)
@@ -835,8 +832,9 @@ class AnalyticContact:
                 src = self._ref_src = (self.data.site_xpos[self._site] if self._site >= 0 else np.zeros(3))
         active, pen, ncont = np.empty(n, dtype=bool), np.empty(n), np.empty(n, dtype=int)
         force, point, wrench = np.empty((n, 3)), np.empty((n, 3)), np.empty((n, 3))
-        _analytic_report_kernel(*self._args, bool(evaluate), src, active, pen, force, point, wrench, ref_out,
-                                ncont)
+        if evaluate:
+            _analytic_kernel(*self._args)
+        _analytic_report_kernel(self.out, src, active, pen, force, point, wrench, ref_out, ncont)
         return ContactReport(names=self.names, active=active, penetration=pen, force_O=force, point_O=point,
                              wrench_O=wrench, reference_point_O=ref, n_contacts=ncont)
 
