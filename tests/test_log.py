@@ -123,7 +123,7 @@ def test_every_channel_round_trips(run_logs, name):
     per_step = {"detumble": ["/dual_arm/state", "/dual_arm/command", "/dual_arm/momentum", "/controller/state"],
                 "vbar_capture": ["/tsr/state", "/tsr/target", "/tsr/command", "/tsr/contact"]}[name]
     fixed = {"detumble": {"/dual_arm/state", "/dual_arm/command", "/dual_arm/momentum", "/controller/state"},
-             "vbar_capture": {"/tsr/state", "/tsr/target", "/tsr/command", "/controller/state"}}[name]
+             "vbar_capture": {"/tsr/state", "/tsr/target", "/tsr/command", "/tsr/contact", "/controller/state"}}[name]
     with open(path, "rb") as f:
         summary = make_reader(f).get_summary()
     encodings = {c.topic: c.message_encoding for c in summary.channels.values()}
@@ -151,6 +151,38 @@ def test_field_names_and_values_of_the_detumble_state(run_logs):
     assert P.shape == (len(t), 3) and np.array_equal(P[:, 1], P1)
     _, k = log.series("/controller/state", "k")
     assert k.shape[1] == 7
+
+
+@pytest.mark.parametrize("name", ["tc", "artc"])
+def test_capture_controller_state_is_logged_from_its_row_as_state_gives_it(tmp_path, name):
+    """The capture laws write their logged state as a row (log_into): the logged messages equal
+    the controller's state() at each step (independent: the dicts the step's state holds), and a
+    subclass logging other keys falls back to the dicts, with its own keys in the log."""
+    import controllers.tsr.tc as tc
+
+    for sub in (False, True):
+        sc = load_scenario("vbar_capture", overrides={"controller.name": name})
+        sim = Simulation(sc)
+        if sub:  # the same law, fewer keys logged: log_into cannot write them
+            sim.controller.__class__ = type("Fewer", (type(sim.controller),), {"log_keys": ("e", "Q")})
+        seen = []
+        real_step = sim.controller.step
+
+        def step(t, m, _real=real_step, _seen=seen, _c=sim.controller):
+            u = _real(t, m)
+            _seen.append({k: np.array(v, dtype=float) for k, v in _c.state().items() if k in _c.log_keys})
+            return u
+
+        sim.controller.step = step
+        path = tmp_path / f"{name}_{sub}.mcap"
+        assert sim.run(path, duration=0.3).status == "completed"
+        assert (sim._ctrl_row is None) == sub
+        logged = [m for _, m in read_log(path).messages["/controller/state"]]
+        assert len(logged) >= len(seen) == 30 and set(logged[0]) == set(seen[0]) | {"t"}
+        for want, got in zip(seen, logged):
+            for k, v in want.items():
+                np.testing.assert_array_equal(np.asarray(got[k], dtype=float), v, err_msg=k)
+        assert tc.TCController._row_keys == tc.TCController.log_keys
 
 
 def test_writer_round_trip_and_encodings(tmp_path):

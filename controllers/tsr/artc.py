@@ -181,6 +181,7 @@ class ARTCController(TCController):
     name = "artc"
 
     log_keys = TCController.log_keys + ("rho_hat", "Theta_hat_norm")
+    _row_keys = log_keys
 
     def __init__(self, gains: ARTCGains, nominal, h, control_dt: float, rbf: RBFNetwork,
                  impedance=None, allocator=None):
@@ -209,6 +210,13 @@ class ARTCController(TCController):
         th = self.Theta_hat.reshape(-1)  # np.linalg.norm's own computation, without its overhead
         out["Theta_hat_norm"] = math.sqrt(float(th.dot(th)))
         return out
+
+    def log_into(self, out: np.ndarray) -> None:
+        """TC's logged values, then rho_hat and |Theta_hat|_F (:attr:`log_keys` order)."""
+        super().log_into(out)
+        out[12:15] = self.last.rho_hat
+        th = self.Theta_hat.reshape(-1)
+        out[15] = math.sqrt(float(th.dot(th)))
 
     def _add_terms(self, xi: np.ndarray, xid: np.ndarray, r: np.ndarray, Q: np.ndarray) -> None:
         g = self.gains

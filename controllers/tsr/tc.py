@@ -189,6 +189,7 @@ class TCController:
 
     #: the part of :meth:`state` logged every control step (the rest is for inspection)
     log_keys = ("xi_d", "e", "r", "Q")
+    _row_keys = log_keys  # the keys log_into writes
 
     def __init__(self, gains: TCGains, nominal: TSRParams, h, control_dt: float,
                  impedance: ImpedanceFilter | None = None, allocator: Allocator | None = None):
@@ -243,6 +244,15 @@ class TCController:
             "E_impedance": self.impedance.sums()[0].copy(),
             "saturated": self.allocator.saturated.astype(float),
         }
+
+    def log_into(self, out: np.ndarray) -> None:
+        """The :attr:`log_keys` values of :meth:`state` (xi_d, e, r, Q), flattened in key order,
+        into ``out``: what the log records each step, without the dict. (A subclass that logs
+        other keys without its own log_into: ValueError, and the log takes the dicts.)"""
+        if self.log_keys != self._row_keys:
+            raise ValueError(f"{type(self).__name__}.log_keys is not {self._row_keys}")
+        s = self.last
+        out[0:3], out[3:6], out[6:9], out[9:12] = s.xi_d, s.e, s.r, s.Q
 
     # --------------------------------------------------------------------------- law
     def step(self, t: float, m: TSRMeasurement) -> np.ndarray:

@@ -732,8 +732,9 @@ class LogWriter:
         """A function ``f(t_ns)`` that logs the controller's state on protobuf channel
         ``channel_id`` (template ``{**first, "t"}``) through ``controller.log_into(out)`` (its
         logged values flattened in key order, without a dict), or None where the controller
-        has no ``log_into`` or the channel is JSON. ValueError if log_into disagrees with
-        flattening ``first``."""
+        has no ``log_into``, the channel is JSON, or ``log_into`` does not write the numbers of
+        ``first`` (e.g. a subclass that logs other ``log_keys`` than the class it inherits
+        log_into from): then the caller logs the state's dicts."""
         ch = self._channels[channel_id]
         log_into = getattr(controller, "log_into", None)
         if log_into is None or ch.layout is None:
@@ -741,9 +742,12 @@ class LogWriter:
         row = np.zeros(ch.layout.n)
         expected = np.zeros(ch.layout.n)
         ch.layout.flatten({**first, "t": 0.0}, expected)
-        log_into(row[:-1])
+        try:
+            log_into(row[:-1])
+        except (ValueError, IndexError, TypeError):
+            return None
         if not np.array_equal(row, expected, equal_nan=True):
-            raise ValueError(f"{type(controller).__name__}.log_into disagrees with its state()")
+            return None
         head, write_row = row[:-1], self.write_row
 
         def write(t_ns: int) -> None:

@@ -38,7 +38,8 @@ TSR_COMMAND_SCHEMA = {
 
 def contact_schema(place_names) -> dict:
     """Per contact place: wrench (F_x N, F_y N, M_z N m) of the gripper on the target, orbital
-    axes, moment about the capture-area centre; active flag; penetration (m)."""
+    axes, moment about the capture-area centre; active (1 in contact, 0 not); penetration (m).
+    (The channel is protobuf with this layout: numbers only.)"""
     wrench = {"type": "array", "items": _NUM, "minItems": 3, "maxItems": 3}
     return {
         "type": "object",
@@ -46,7 +47,8 @@ def contact_schema(place_names) -> dict:
         "properties": {
             "t": _NUM,
             "F_N": {"type": "object", "properties": {n: wrench for n in place_names}},
-            "active": {"type": "object", "properties": {n: {"type": "boolean"} for n in place_names}},
+            "active": {"type": "object", "properties": {n: _NUM for n in place_names},
+                       "description": "1 where the place is in contact, else 0"},
             "penetration_m": {"type": "object", "properties": {n: _NUM for n in place_names}},
         },
     }

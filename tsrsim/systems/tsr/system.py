@@ -283,13 +283,19 @@ class TSRSystem(SystemBase):
             "t": 0.0, "r_O": v3, "v_O": v3, "sigma": v3, "psi_t": 0.0, "omega_z": 0.0, "handle_O": v3})
         self._ch_cmd = log.channel("/tsr/command", "tsrsim.TSRCommand", schemas.TSR_COMMAND_SCHEMA, fields={
             "t": 0.0, "T": 0.0, "F_O": [0.0] * 2, "tau_z": 0.0, "finger_ctrl": dict.fromkeys(tm.SERVO_NAMES, 0.0)})
-        self._ch_contact = log.channel("/tsr/contact", "tsrsim.Contact", schemas.contact_schema(PLACE_NAMES))
+        places = dict.fromkeys(PLACE_NAMES, 0.0)  # (active: 1.0 in contact, else 0.0)
+        self._ch_contact = log.channel("/tsr/contact", "tsrsim.Contact", schemas.contact_schema(PLACE_NAMES), fields={
+            "t": 0.0, "F_N": {n: v3 for n in PLACE_NAMES}, "active": places, "penetration_m": places})
         self._ch_capture = log.channel("/tsr/capture", "tsrsim.Capture", schemas.CAPTURE_SCHEMA)
-        # Each numeric message as one preallocated row in its template's order (write_row).
-        nf = len(tm.FINGER_JOINTS)
-        self._state_row = np.zeros(1 + 6 + nf + m.nq + m.nv)
-        self._target_row = np.zeros(15)
-        self._cmd_row = np.zeros(5 + len(tm.SERVO_NAMES))
+        # The four per-step messages as one group (one row, each message's numbers in its
+        # template's order, written with one call a step); a view of the row per message.
+        nf, n_p = len(tm.FINGER_JOINTS), len(PLACE_NAMES)
+        sizes = (1 + 6 + nf + m.nq + m.nv, 15, 5 + len(tm.SERVO_NAMES), 1 + 5 * n_p)
+        self._log_group = log.group([self._ch_state, self._ch_target, self._ch_cmd, self._ch_contact])
+        self._log_row = np.zeros(sum(sizes))
+        ends = np.cumsum(sizes).tolist()
+        self._state_row, self._target_row, self._cmd_row, self._contact_row = (
+            self._log_row[e - n:e] for n, e in zip(sizes, ends))
 
     def log_step(self, log, t_ns: int, command: np.ndarray) -> None:
         m, d = self.model, self.data
@@ -304,7 +310,6 @@ class TSRSystem(SystemBase):
         row[7:7 + nf] = d.qpos[self._finger_qadr]
         row[7 + nf:7 + nf + nq] = d.qpos
         row[7 + nf + nq:] = d.qvel
-        log.write_row(self._ch_state, t_ns, row)
         # /tsr/target: t, r_O, v_O, sigma (MRP), psi_t, omega_z, handle_O
         tid, row = self._target_id, self._target_row
         cvel = d.cvel[tid]
@@ -315,13 +320,11 @@ class TSRSystem(SystemBase):
         row[10] = self._psi_t_unwrapped
         row[11] = cvel[2]
         row[12:15] = d.site_xpos[self._handle_site]
-        log.write_row(self._ch_target, t_ns, row)
         # /tsr/command: t, T, F_O (2), tau_z, finger_ctrl (the servos' commands)
         row = self._cmd_row
         row[0] = t
         row[1:5] = command[:4]
         row[5:] = d.ctrl[self._servos]
-        log.write_row(self._ch_cmd, t_ns, row)
         if self._fingers_closed():  # follow the cage (only then does the outcome need the relative motion)
             _, _, inside = self._cage_geometry()
             if self._closed_since is None:
@@ -331,13 +334,14 @@ class TSRSystem(SystemBase):
         elif self._closed_since is not None:
             self._closed_since, self._escaped = None, False
             self._rel_motion.clear()
+        # /tsr/contact: t, F_N (F_x, F_y, M_z per place), active (1/0), penetration_m
         rep = self._report if self._report is not None else self.contact.report(m, d)
-        log.write(self._ch_contact, t_ns, {
-            "t": t,
-            "F_N": {n: w for n, w in zip(PLACE_NAMES, np.asarray(rep.wrench_O).tolist())},
-            "active": dict(zip(PLACE_NAMES, [bool(a) for a in rep.active])),
-            "penetration_m": dict(zip(PLACE_NAMES, np.asarray(rep.penetration).tolist())),
-        })
+        row, n_p = self._contact_row, len(PLACE_NAMES)
+        row[0] = t
+        row[1:1 + 3 * n_p] = np.ravel(rep.wrench_O)
+        row[1 + 3 * n_p:1 + 4 * n_p] = rep.active
+        row[1 + 4 * n_p:] = rep.penetration
+        log.write_group(self._log_group, t_ns, self._log_row)
 
     def log_final(self, log, t_ns: int) -> None:
         o = self.capture_outcome()
