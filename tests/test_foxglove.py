@@ -269,13 +269,14 @@ def _tsrsim_json_schemas(name: str) -> dict:
     from tsrsim.systems.dual_arm import schemas as dual_arm_schemas
     from tsrsim.systems.dual_arm.system import ACTUATOR_NAMES, ALL_JOINTS
     from tsrsim.systems.tsr import schemas as tsr_schemas
+    from tsrsim.systems.tsr.system import PLACE_NAMES
 
     return {"/dual_arm/state": schemas.named_state_schema(ALL_JOINTS),
             "/dual_arm/command": schemas.named_command_schema(ACTUATOR_NAMES),
             "/dual_arm/momentum": dual_arm_schemas.MOMENTUM_SCHEMA,
             "/controller/state": schemas.CONTROLLER_STATE_SCHEMA,
             "/tsr/state": tsr_schemas.TSR_STATE_SCHEMA, "/tsr/target": tsr_schemas.TSR_TARGET_SCHEMA,
-            "/tsr/command": tsr_schemas.TSR_COMMAND_SCHEMA}
+            "/tsr/command": tsr_schemas.TSR_COMMAND_SCHEMA, "/tsr/contact": tsr_schemas.contact_schema(PLACE_NAMES)}
 
 
 @pytest.mark.parametrize("name", ["detumble", "vbar_capture"])
