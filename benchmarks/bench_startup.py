@@ -85,6 +85,7 @@ def main() -> None:
                                                                   "--out", log], False),
             ("tsrsim summary of that log", tsrsim + ["summary", log], False),
         ]
+        compiled = [name for name, _, _ in rows[7:-1]]  # the rows a cold run repeats
         if not args.skip_cold:
             rows += [(name, cmd, True) for name, cmd, _ in rows[7:-1]]
         version, detumble = "tsrsim --version", "tsrsim run detumble --duration 0.1"
@@ -96,7 +97,7 @@ def main() -> None:
             print(f"{name:<46} {'cold' if cold else 'warm':<5} {min(walls):9.3f} {statistics.median(walls):9.3f} "
                   f"{min(cpus):8.3f} {statistics.median(cpus):8.3f}")
         if not args.skip_cold:
-            for name, _, _ in rows[7:-1]:
+            for name in compiled:
                 print(f"first run after install, cpu median, cold - warm: {name}: "
                       f"{medians[(name, True)] - medians[(name, False)]:+.3f} s")
         print(f"load average at the end: {os.getloadavg()[0]:.2f} ({os.cpu_count()} cores)")
