@@ -65,6 +65,34 @@ def test_a_second_run_on_the_same_out_is_refused_naming_the_first(tmp_path, cli)
     assert not read_log(out).truncated  # the first run's file is whole
 
 
+def test_without_fcntl_the_lock_is_msvcrts_and_still_refuses_a_second_writer(tmp_path, monkeypatch):
+    """Where there is no ``fcntl`` (Windows) the writer locks with ``msvcrt.locking``: here an
+    msvcrt that locks with flock underneath stands in for Windows' (not on this machine)."""
+    import fcntl
+    import sys
+    import types
+
+    calls = []
+
+    def locking(fd, mode, nbytes):
+        calls.append((mode, nbytes, os.lseek(fd, 0, os.SEEK_CUR)))
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+    monkeypatch.setitem(sys.modules, "fcntl", None)  # import fcntl: ImportError
+    monkeypatch.setitem(sys.modules, "msvcrt", types.SimpleNamespace(LK_NBLCK=2, locking=locking))
+    out = tmp_path / "run.mcap"
+    first = LogWriter(out)
+    try:
+        with pytest.raises(OutputError, match=f"being written by another run \\(pid {os.getpid()}"):
+            LogWriter(out)
+    finally:
+        first.close()
+    assert calls == [(2, 1, 0), (2, 1, 0)]  # a non-blocking lock of the first byte, each writer
+    with LogWriter(out):  # released with the first writer
+        pass
+    assert not read_log(out).truncated and not Path(str(out) + ".lock").exists()
+
+
 def test_a_stale_lock_of_a_killed_run_does_not_block(tmp_path):
     out = tmp_path / "run.mcap"
     Path(str(out) + ".lock").write_text("pid 999999: tsrsim run (killed)\n")  # no flock held

@@ -289,7 +289,7 @@ def _machine() -> dict:
 
     try:
         load = [round(x, 2) for x in os.getloadavg()]
-    except OSError:
+    except (OSError, AttributeError):  # (no load average on Windows)
         load = None
     cpu = platform.processor()
     try:

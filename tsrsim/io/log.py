@@ -242,11 +242,36 @@ class _Stalled(Exception):
     """The writer thread was inside one write for STALL_TIMEOUT_S after an interrupt."""
 
 
+def _lock_file(fd: int) -> None:
+    """An exclusive lock of the open file ``fd``, without waiting (OSError where another open
+    file holds it): ``flock`` where there is ``fcntl`` (Linux, macOS), else ``msvcrt``'s lock of
+    its first byte (Windows). Either ends when the file is closed or the process ends."""
+    try:
+        import fcntl
+    except ImportError:
+        import msvcrt
+
+        os.lseek(fd, 0, os.SEEK_SET)
+        msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        return
+    fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+
+def _head(fd: int, n: int) -> bytes:
+    """The first ``n`` bytes of the open file ``fd`` (empty where they cannot be read: Windows'
+    locks keep other processes from reading the locked byte)."""
+    try:
+        os.lseek(fd, 0, os.SEEK_SET)
+        return os.read(fd, n)
+    except OSError:
+        return b""
+
+
 class _Output:
     """The file a LogWriter writes (docs/decisions/0301-output-files.md): the bytes go to
     ``<target>.partial`` beside the target, renamed over it by :meth:`commit` once complete
     (a previous log survives until then; a killed run leaves the partial file, readable);
-    ``<target>.lock`` is held (``flock``) meanwhile and names the run, so that a second run
+    ``<target>.lock`` is held (:func:`_lock_file`) meanwhile and names the run, so that a second run
     on the same target is refused at start. Symbolic links are not followed for writing."""
 
     def __init__(self, target: str):
@@ -272,7 +297,6 @@ class _Output:
                           f"(it did not finish)", stacklevel=3)
 
     def _lock(self) -> int:
-        import fcntl
         import sys
 
         for _ in range(10):
@@ -282,9 +306,9 @@ class _Output:
             except OSError as exc:
                 raise OutputError(f"{self.target}: cannot write the log: {exc.strerror}") from None
             try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+                _lock_file(fd)
             except OSError:
-                holder = os.pread(fd, 300, 0).decode("utf-8", "replace").strip() or "another run"
+                holder = _head(fd, 300).decode("utf-8", "replace").strip() or "another run"
                 os.close(fd)
                 raise OutputError(f"{self.target}: is being written by another run ({holder}); wait for "
                                   f"it to end or give another --out") from None
@@ -297,7 +321,8 @@ class _Output:
                 continue
             os.ftruncate(fd, 0)
             command = " ".join(os.path.basename(a) if i == 0 else a for i, a in enumerate(sys.argv))[:200]
-            os.pwrite(fd, f"pid {os.getpid()}: {command}\n".encode(), 0)
+            os.lseek(fd, 0, os.SEEK_SET)
+            os.write(fd, f"pid {os.getpid()}: {command}\n".encode())
             return fd
         raise OutputError(f"{self.target}: cannot lock {self.lock_path} (it keeps being replaced)")
 
