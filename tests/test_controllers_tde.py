@@ -440,14 +440,14 @@ def test_gain_defaults_are_the_seed_values():
 
 
 def test_gain_sets_and_overrides():
-    assert set(GAIN_SETS) >= {"seed", "tuned"}
+    assert set(GAIN_SETS) >= {"paper", "tuned"}
     tuned = TDEASMCGains.from_params({"gain_set": "tuned"})
-    seed = TDEASMCGains.from_params({"gain_set": "seed"})
-    # The tuned set changes only the inertia estimate (docs/decisions/); the rest is the seed's.
-    assert (seed.inertia_estimate, tuned.inertia_estimate) == ("diagonal", "nominal_model")
+    paper = TDEASMCGains.from_params({"gain_set": "paper"})
+    # The tuned set changes only the inertia estimate (docs/decisions/); the rest is the paper's.
+    assert (paper.inertia_estimate, tuned.inertia_estimate) == ("diagonal", "nominal_model")
     assert tuned.H_bar_scale == 0.05
     for key in set(TDEASMCGains.keys()) - {"inertia_estimate", "H_bar_scale"}:
-        np.testing.assert_array_equal(getattr(tuned, key), getattr(seed, key))
+        np.testing.assert_array_equal(getattr(tuned, key), getattr(paper, key))
     assert TDEASMCGains.from_params({}).inertia_estimate == "nominal_model"  # default: tuned
     g = TDEASMCGains.from_params({"gain_set": "tuned", "beta": [2.0] * N, "delta": 0.01})
     np.testing.assert_array_equal(g.beta, 2.0)
@@ -545,6 +545,19 @@ def test_registry_rejects_bad_context(name):
         controllers.make(name, _context(initial=None))
     with pytest.raises(controllers.UnknownControllerError):
         controllers.make(name, _context(system="tsr"))
+
+
+@pytest.mark.parametrize("name", ["tde", "tde_asmc"])
+def test_gain_set_seed_is_the_former_name_of_paper(name):
+    """``gain_set: seed`` (the former name, still accepted) gives the gains of ``gain_set:
+    paper``; an unknown name's message lists the documented names."""
+    paper = controllers.make(name, _context({"gain_set": "paper"})).gains
+    seed = controllers.make(name, _context({"gain_set": "seed"})).gains
+    assert paper.inertia_estimate == "diagonal"  # the printed set, not the tuned default
+    for key in type(paper).keys():
+        np.testing.assert_array_equal(getattr(seed, key), getattr(paper, key), err_msg=key)
+    with pytest.raises(ValueError, match="'gain_set': expected one of 'paper', 'tuned', found 'printed'"):
+        controllers.make(name, _context({"gain_set": "printed"}))
 
 
 # ------------------------------------------------- the controller object: state, copies, errors

@@ -53,20 +53,29 @@ SEED_BETA = tuple(1e-3 * v for v in (0.5, 0.06, 0.04, 0.01, 0.06, 0.04, 0.01))  
 
 
 
-#: Changes of the "tuned" parameter set from the seed's printed values (see
+#: Changes of the "tuned" parameter set from the paper's printed values (see
 #: controllers.dual_arm.tde_asmc and docs/decisions/): a full-matrix inertia estimate.
 TUNED_INERTIA = {"inertia_estimate": "nominal_model", "H_bar_scale": 0.05}
-#: parameter sets of the TDE law; "tuned" is the default (the seed set diverges in our model)
-TDE_GAIN_SETS = {"seed": {}, "tuned": dict(TUNED_INERTIA)}
+#: parameter sets of the TDE law: "paper" (the paper's printed values) and "tuned" (the
+#: default; the paper's set diverges in our model)
+TDE_GAIN_SETS = {"paper": {}, "tuned": dict(TUNED_INERTIA)}
 DEFAULT_GAIN_SET = "tuned"
+#: former names of the gain sets, still accepted (not listed in messages): "seed" = "paper"
+GAIN_SET_ALIASES = {"seed": "paper"}
+
+
+def gain_set_values(name: Any, sets: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
+    """The values of the gain set ``name`` (a name of ``sets`` or a former one,
+    :data:`GAIN_SET_ALIASES`); ValueError listing the names of ``sets`` if unknown."""
+    key = GAIN_SET_ALIASES.get(name, name) if isinstance(name, str) else name
+    if not isinstance(key, str) or key not in sets:
+        raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, sets))}, found {name!r}")
+    return dict(sets[key])
 
 
 def pop_gain_set(params: dict[str, Any], sets: Mapping[str, Mapping[str, Any]]) -> dict[str, Any]:
-    """Remove ``gain_set`` from ``params``; return that set's values (ValueError if unknown)."""
-    name = params.pop("gain_set", DEFAULT_GAIN_SET)
-    if name not in sets:
-        raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, sets))}, found {name!r}")
-    return dict(sets[name])
+    """Remove ``gain_set`` from ``params``; return that set's values (:func:`gain_set_values`)."""
+    return gain_set_values(params.pop("gain_set", DEFAULT_GAIN_SET), sets)
 
 
 # ----------------------------------------------------------------------------- validation
@@ -564,7 +573,7 @@ def inertia_matrix_from_context(context: ControllerContext, gains: TDEGains) -> 
     if "H_bar" in given:
         raise ValueError(f"'H_bar': not used by inertia_estimate {gains.inertia_estimate!r} (the default, "
                          "from gain_set 'tuned': H_bar_scale x the nominal effective inertia); give "
-                         "inertia_estimate: diagonal (or gain_set: seed) for H_bar to act")
+                         "inertia_estimate: diagonal (or gain_set: paper) for H_bar to act")
     M = context.extra.get("effective_inertia_nominal")
     if M is None:
         raise ValueError("'inertia_estimate': nominal_model needs the system's effective_inertia_nominal")

@@ -28,6 +28,7 @@ from controllers.dual_arm.tde import (
     vector_field,
     check_dual_arm_context,
     desired_from_context,
+    gain_set_values,
     gain_vector,
     inertia_matrix_from_context,
     plan_detumble,
@@ -52,9 +53,10 @@ SEED_ALPHA = (0.005,) + (30.5,) * 6  # while k > 0
 SEED_PHI0 = (1.004,) + (0.001,) * 3 + (0.005,) * 3  # at k = 0
 SEED_ALPHA0 = (0.005,) + (0.005,) * 3 + (0.001,) * 3  # at k = 0
 
-#: Named parameter sets (same keys as TDEASMCGains). Explicit params override a set's values.
+#: Named parameter sets (same keys as TDEASMCGains): "paper" and "tuned" ("seed", the former name
+#: of "paper", is accepted too: tde.GAIN_SET_ALIASES). Explicit params override a set's values.
 GAIN_SETS: dict[str, dict[str, Any]] = {
-    "seed": {
+    "paper": {
         "H_bar": SEED_H_BAR,
         "K_lambda": SEED_K_LAMBDA,
         "beta": SEED_BETA,
@@ -74,7 +76,7 @@ GAIN_SETS: dict[str, dict[str, Any]] = {
 # effective inertia with the NOMINAL target at the grasp configuration (the same matrix for
 # cases A-E, which the controller is not told). Every other gain is the seed's.
 _TUNED_OVERRIDES: dict[str, Any] = dict(TUNED_INERTIA)
-GAIN_SETS["tuned"] = {**GAIN_SETS["seed"], **_TUNED_OVERRIDES}
+GAIN_SETS["tuned"] = {**GAIN_SETS["paper"], **_TUNED_OVERRIDES}
 
 # |s_i| is floored at S_FLOOR = 1e-12 rad/s (controllers.dual_arm.tde_law) in the 1/|s_i| branch so
 # that the rate stays finite; any rate below -k_i/L empties the gain within one period, so the
@@ -111,14 +113,13 @@ class TDEASMCGains(TDEGains):
 
     @classmethod
     def from_params(cls, params: Mapping[str, Any]):
-        """Gains from ``params``: ``gain_set`` ("seed" | "tuned", default "tuned") picks the
-        base values, every other key overrides that set's value. ValueError names bad keys."""
+        """Gains from ``params``: ``gain_set`` ("paper" | "tuned", default "tuned"; "seed", the
+        former name of "paper", is accepted too) picks the base values, every other key
+        overrides that set's value. ValueError names bad keys."""
         params = dict(params)
-        name = params.pop("gain_set", DEFAULT_GAIN_SET)
-        if name not in GAIN_SETS:
-            raise ValueError(f"'gain_set': expected one of {', '.join(map(repr, GAIN_SETS))}, found {name!r}")
+        base = gain_set_values(params.pop("gain_set", DEFAULT_GAIN_SET), GAIN_SETS)
         reject_unknown_keys(params, cls.keys() + ("gain_set",))
-        return super().from_params({**GAIN_SETS[name], **params})
+        return super().from_params({**base, **params})
 
     # Constant products of the adaptive law (cached on the frozen instance).
     @cached_property
