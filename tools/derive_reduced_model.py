@@ -5,7 +5,7 @@ Usage::
     python tools/derive_reduced_model.py            # derive, check, rewrite the generated file
     python tools/derive_reduced_model.py --check    # fail if the generated file is stale
     python tools/derive_reduced_model.py --print    # print M_s, C, W, G_s, U
-    python tools/derive_reduced_model.py --compare-seed   # ours beside seed eq. 9.19
+    python tools/derive_reduced_model.py --compare-chapter   # ours beside the chapter's eq. 9.19
 
 Everything lives in the platform's Hill frame ``O xyz`` (x radial, y along-track, rotating at
 ``w`` about +z); planar, out-of-plane motion neglected. Coordinates ``xi = (l, alpha, psi)``::
@@ -258,14 +258,14 @@ def check_compact_form(der: Derivation) -> None:
 
 
 # ----------------------------------------------------------------------------------------------
-# Seed comparison (documentation aid; the tests never look at the seed's matrices).
-psi_s = sp.Symbol("psi_s", real=True)      # the seed's yaw: d = R(psi)^T d_b (eq. 9.5) => psi_s = -psi
+# Comparison with the chapter (documentation aid; the tests never look at the chapter's matrices).
+psi_s = sp.Symbol("psi_s", real=True)      # the chapter's yaw: d = R(psi)^T d_b (eq. 9.5) => psi_s = -psi
 psi_s_d = sp.Symbol("psi_s_d", real=True)
 _ANGLES = (alpha, psi, psi_s)
 
 
-def seed_printed() -> dict[str, sp.Matrix]:
-    """Seed eq. 9.19 as printed (rows already in the seed's form, row 2 divided by l)."""
+def chapter_printed() -> dict[str, sp.Matrix]:
+    """The chapter's eq. 9.19 as printed (rows already in the chapter's form, row 2 divided by l)."""
     d1x = -d_bx * sp.sin(psi_s + alpha) + d_by * sp.cos(psi_s + alpha)
     d2y = d_bx * sp.cos(psi_s + alpha) + d_by * sp.sin(psi_s + alpha)
     d1 = -d_bx * sp.sin(psi_s) + d_by * sp.cos(psi_s)
@@ -282,8 +282,8 @@ def seed_printed() -> dict[str, sp.Matrix]:
     return {"M": M, "N": N, "G": G}
 
 
-def ours_in_seed_convention(der: Derivation) -> dict[str, sp.Matrix]:
-    """Our model (rho = 0, I_x = I_y, no reel flux) in the seed's variables: psi = -psi_s, the
+def ours_in_chapter_convention(der: Derivation) -> dict[str, sp.Matrix]:
+    """Our model (rho = 0, I_x = I_y, no reel flux) in the chapter's variables: psi = -psi_s, the
     psi equation negated, row 2 divided by l. S M S, S (C+W) S, S G with S = diag(1, 1, -1)."""
     sub = {psi: -psi_s, psi_d: -psi_s_d, rho: 0, I_x: I_y}
     S = sp.diag(1, 1, -1)
@@ -292,20 +292,21 @@ def ours_in_seed_convention(der: Derivation) -> dict[str, sp.Matrix]:
     return {k: v.subs(sub).applyfunc(lambda e: sp.trigsimp(sp.expand(e))) for k, v in out.items()}
 
 
-def compare_seed(der: Derivation) -> str:
-    """Entry-by-entry report: seed, ours (seed convention), difference; plus the vector N xi'."""
-    ours, seed = ours_in_seed_convention(der), seed_printed()
+def compare_chapter(der: Derivation) -> str:
+    """Entry-by-entry report: the chapter's, ours (the chapter's convention), difference; plus the
+    vector N xi'."""
+    ours, chapter = ours_in_chapter_convention(der), chapter_printed()
     lines = []
     for name in ("M", "N", "G"):
         cols = 1 if name == "G" else 3
         for idx in [(i, j) for i in range(3) for j in range(cols)]:
-            o, s = ours[name][idx], seed[name][idx]
+            o, s = ours[name][idx], chapter[name][idx]
             mark = "same" if _is_zero(o - s) else "DIFFERENT"
             lines.append(f"{name}{idx[0] + 1}{idx[1] + 1 if name != 'G' else ''}: {mark}\n"
-                         f"    seed: {s}\n    ours: {o}")
+                         f"    chapter: {s}\n    ours:    {o}")
     qd_s = sp.Matrix([l_d, alpha_d, psi_s_d])
-    dv = (ours["N"] * qd_s - seed["N"] * qd_s).applyfunc(lambda e: sp.trigsimp(_canonical(e)))
-    lines.append(f"(N_ours - N_seed) xi'_s = {list(dv)}")
+    dv = (ours["N"] * qd_s - chapter["N"] * qd_s).applyfunc(lambda e: sp.trigsimp(_canonical(e)))
+    lines.append(f"(N_ours - N_chapter) xi'_s = {list(dv)}")
     return "\n".join(lines)
 
 
@@ -387,7 +388,9 @@ def main(argv: list[str] | None = None) -> int:
                                  description=__doc__.split("\n")[0])
     ap.add_argument("--check", action="store_true", help="only check the generated file is current")
     ap.add_argument("--print", action="store_true", dest="show", help="print the derived matrices")
-    ap.add_argument("--compare-seed", action="store_true", help="compare with seed eq. 9.19")
+    ap.add_argument("--compare-chapter", action="store_true", help="compare with the chapter's eq. 9.19")
+    # --compare-seed: the former name of --compare-chapter, deprecated (hidden from --help)
+    ap.add_argument("--compare-seed", action="store_true", dest="compare_seed", help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
 
     if point_mass_cw_residual() != sp.zeros(3, 1):
@@ -405,7 +408,9 @@ def main(argv: list[str] | None = None) -> int:
             sp.pprint(getattr(der, name), wrap_line=False)
         print("U =", der.U)
     if args.compare_seed:
-        print(compare_seed(der))
+        print("--compare-seed is deprecated: use --compare-chapter", file=sys.stderr)
+    if args.compare_chapter or args.compare_seed:
+        print(compare_chapter(der))
     current = GENERATED_PATH.read_text() if GENERATED_PATH.exists() else ""
     if args.check:
         if current != src:
