@@ -35,7 +35,7 @@ def test_capture_sentences_follow_the_metrics():
 def test_capture_table_has_a_row_per_run_and_the_seed():
     rows = [_row(v.label) for v in capture_variants()]
     lines = _capture_table(rows)
-    assert len(lines) == 2 + 2 + len(rows)  # header, rule, seed ARTC / TC, runs
+    assert len(lines) == 2 + 2 + len(rows)  # header, rule, chapter ARTC / TC, runs
     assert all(line.count("|") == lines[0].count("|") for line in lines)
     assert len({v.label for v in capture_variants()}) == len(rows)  # labels are unique (file stems)
 

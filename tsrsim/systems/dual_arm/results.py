@@ -10,6 +10,7 @@ from tsrsim.analysis.summary import summarize
 from tsrsim.core.loop import Simulation
 from tsrsim.scenario import load_scenario
 
+#: what the paper reports for the nominal detumble
 SEED_DETUMBLE = {
     "base_attitude_error_final": 2.73e-3,  # rad
     "sliding_settle_time_s": 16.0,  # s
@@ -50,8 +51,8 @@ def detumble_variants(torque_limit_N_m: float) -> list[Variant]:
     for case in DETUMBLE_CASES:
         out.append(Variant(case, "tde_asmc", ("controller.name=tde_asmc", "controller.params={gain_set: tuned}")))
         out.append(Variant(case, "tde", ("controller.name=tde", "controller.params={gain_set: tuned}")))
-    out.append(Variant("detumble", "tde_asmc seed gains", ("controller.name=tde_asmc", "controller.params={gain_set: seed}")))
-    out.append(Variant("detumble", "tde seed gains", ("controller.name=tde", "controller.params={gain_set: seed}")))
+    out.append(Variant("detumble", "tde_asmc paper gains", ("controller.name=tde_asmc", "controller.params={gain_set: paper}")))
+    out.append(Variant("detumble", "tde paper gains", ("controller.name=tde", "controller.params={gain_set: paper}")))
     out.append(Variant("detumble", "none", ("controller.name=none", "controller.params={}")))
     return out
 
@@ -87,8 +88,8 @@ def _detumble_sentences(rows) -> list[str]:
     """Plain sentences where ours differ from the paper, computed from the rows."""
     by = {(m["variant"].scenario, m["variant"].label): m for m in rows}
     out = []
-    seed_runs = [m for m in rows if "seed gains" in m["variant"].label]
-    for m in seed_runs:
+    paper_runs = [m for m in rows if "paper gains" in m["variant"].label]
+    for m in paper_runs:
         if m["status"] != "completed":
             out.append(f"* With the paper's printed gains, `{m['variant'].label.split()[0]}` diverges at "
                        f"t = {m['t_end']:.2f} s in our model ({m['error']}). The paper's diagonal H_bar violates the "

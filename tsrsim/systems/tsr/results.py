@@ -14,6 +14,7 @@ def _capture_line(v, res, m) -> str:
             f"{res.wall_time_s:.1f} s wall")
 
 
+#: what the chapter reports for the capture, per law (its rows "chapter ARTC" / "chapter TC")
 SEED_CAPTURE = {
     "artc": {"psi_settle_time_s": 15.0, "alpha_settle_time_s": 33.0, "alpha_overshoot_deg": -0.069,
              "length_settle_time_s": 13.0, "length_steady_error_m": None, "target_yaw_final_deg": 35.0,
@@ -77,12 +78,12 @@ def _capture_table(rows) -> list[str]:
             "peak force (N) | impulse (N s) | target yaw final (deg) | target max dx (m) | min tension (N) | "
             "caged | captured |")
     lines = [head, "|" + "---|" * 17]
-    for key, seed in SEED_CAPTURE.items():
-        lines.append(f"| seed {key.upper()} | - | {_fmt(seed['psi_settle_time_s'])} | {_fmt(seed['alpha_settle_time_s'])} | "
-                     f"{_fmt(seed['length_settle_time_s'])} | - | - | {_fmt(seed['alpha_overshoot_deg'])} | "
-                     f"{_fmt(seed['length_steady_error_m']) if seed['length_steady_error_m'] else '-'} | "
+    for key, ref in SEED_CAPTURE.items():  # the chapter's reported values, one row per law
+        lines.append(f"| chapter {key.upper()} | - | {_fmt(ref['psi_settle_time_s'])} | {_fmt(ref['alpha_settle_time_s'])} | "
+                     f"{_fmt(ref['length_settle_time_s'])} | - | - | {_fmt(ref['alpha_overshoot_deg'])} | "
+                     f"{_fmt(ref['length_steady_error_m']) if ref['length_steady_error_m'] else '-'} | "
                      f"{'mainly a0a1, b0b1, c1c2' if key == 'artc' else 'more after 20 s'} | - | - | "
-                     f"{_fmt(seed['target_yaw_final_deg'])} | {_fmt(seed['target_max_dx_m'])} | - | - | yes |")
+                     f"{_fmt(ref['target_yaw_final_deg'])} | {_fmt(ref['target_max_dx_m'])} | - | - | yes |")
     for m in rows:
         v = m["variant"]
         cc = m.get("contact_count") or {}
