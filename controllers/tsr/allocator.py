@@ -1,6 +1,6 @@
 """Allocation of a commanded generalised force to tether tension, thrust and torque (docs/model/tsr.md).
 
-The capture laws command ``Q`` in the seed's form (eq. 9.19), ``Q = (tau_l, tau_alpha / l,
+The capture laws command ``Q`` in the chapter's form (eq. 9.19), ``Q = (tau_l, tau_alpha / l,
 tau_psi)``. The actuators: reel tension ``T >= 0`` (N, pulls the attachment point A toward
 the platform), a thrust ``F = (F_x, F_y)`` at the gripper centroid in ORBITAL axes (N) and a
 torque ``tau_z`` about z (N m). Their generalised force (``reduced_model.generalized_force``)::
@@ -26,7 +26,7 @@ about A). The allocator only knows the NOMINAL ``d_b0``; on the real gripper the
 ``tau_psi`` differs by ``(dR/dpsi (d_b - d_b0)) . F``, part of the uncertainty the capture law
 sees. ``allocate`` reproduces ``Q`` exactly (to rounding) for the model it is given.
 
-**Limits** (default None = unlimited, as in the seed): ``T_max`` (then the thrust takes the
+**Limits** (default None = unlimited, as in the chapter): ``T_max`` (then the thrust takes the
 rest of an inward demand, Q still exact), ``F_max`` on the norm of F (direction kept) and
 ``tau_max`` on ``|tau_z|``. A clipped F or tau_z no longer reproduces Q; :attr:`Allocator.saturated`
 says which limit acted in the last call.
@@ -86,7 +86,7 @@ class AllocatorLimits:
 
 
 class Allocator:
-    """``Q`` (seed form) -> ``u = (T, F_x_O, F_y_O, tau_z)`` for the model ``params``.
+    """``Q`` (the chapter's form) -> ``u = (T, F_x_O, F_y_O, tau_z)`` for the model ``params``.
 
     Args:
       params: the model the allocation is exact for (the controller's NOMINAL parameters).
@@ -137,7 +137,7 @@ class Allocator:
         return np.array((T, Fx, Fy, tz))
 
     def realised_Q(self, xi, u) -> np.ndarray:
-        """The seed-form ``Q`` that the command ``u`` produces in the allocator's model."""
+        """The ``Q`` (the chapter's form) that the command ``u`` produces in the allocator's model."""
         tau = generalized_force(xi, self.params, (u[1], u[2]), u[3], u[0])
         tau[1] /= float(xi[0])
         return tau

@@ -1,4 +1,4 @@
-r"""Adaptive robust target capture control (ARTC), the seed's controller (eq. 9.37-9.42, docs/model/tsr.md).
+r"""Adaptive robust target capture control (ARTC), the chapter's controller (eq. 9.37-9.42, docs/model/tsr.md).
 
 :class:`ARTCController` is :class:`controllers.tsr.tc.TCController` plus two terms:
 
@@ -9,7 +9,7 @@ r"""Adaptive robust target capture control (ARTC), the seed's controller (eq. 9.
     \dot{\hat\Theta} &= F_\rho \Phi r^T - k_\rho F_\rho \|r\| \hat\Theta     && (9.41) \\
     \eta &= \eta_\delta \,\mathrm{sat}(r / \epsilon)\ \text{(per component)} && (9.42)
 
-``F_rho = f I`` (a scalar f), ``|r|`` the Euclidean norm of r (mixed units, as in the seed).
+``F_rho = f I`` (a scalar f), ``|r|`` the Euclidean norm of r (mixed units, as in the chapter).
 ``Phi`` is :class:`controllers.tsr.rbf.RBFNetwork` (64 neurons on a grid by default).
 
 **Integration of (9.41)** (explicit state ``Theta_hat``, (n, 3), 0 at reset): the command at
@@ -26,7 +26,7 @@ r"""Adaptive robust target capture control (ARTC), the seed's controller (eq. 9.
 :math:`\|\hat\rho\| \le \Phi_{sup}^2/k_\rho`), with :math:`\Phi_{sup}` = ``rbf.phi_sup()``
 (3.78 for the default network: 378 and 1428 N). The exact discrete update keeps it.
 
-**Ultimate bound of r** (the seed's Lyapunov argument, eq. 9.47-9.55, corrected). The seed
+**Ultimate bound of r** (the chapter's Lyapunov argument, eq. 9.47-9.55, corrected). The chapter's
 form is the symmetric form row-scaled by :math:`S = \mathrm{diag}(1, 1/l, 1)`, and only the
 symmetric form has :math:`\dot M - 2N` skew (docs/decisions/, "TSR reduced model"). Write the
 plant as :math:`M_0\ddot\xi + N_0\dot\xi + G_0 + \rho = Q` (nominal model at the measured
@@ -36,7 +36,7 @@ some ideal weights :math:`\Theta^*`. The error equation (9.38)
 is :math:`M_{s0}\dot r = -(N_{s0} + WK) r + W(\tilde\rho - \eta)`. With l taken constant over
 the argument (:math:`|\dot l|/l \approx 5\cdot 10^{-5}` 1/s in capture) and
 :math:`V = \tfrac12 r^T M_{s0} r + \tfrac1{2f}\sum_j w_j |\tilde\theta_j|^2`
-(columns :math:`\tilde\theta_j` of :math:`\Theta^* - \hat\Theta`; the seed's V has no
+(columns :math:`\tilde\theta_j` of :math:`\Theta^* - \hat\Theta`; the chapter's V has no
 :math:`w_j`, and then the adaptation term does not cancel for l != 1):
 
 .. math::
@@ -48,18 +48,18 @@ the argument (:math:`|\dot l|/l \approx 5\cdot 10^{-5}` 1/s in capture) and
 using :math:`\tilde\theta_j^T\hat\theta_j \le |\tilde\theta_j|(|\theta^*_j| - |\tilde\theta_j|) \le |\theta^*_j|^2/4`
 (9.52, 9.55) and, where :math:`|\delta_j| \le \eta_{\delta,j}`,
 :math:`r_j(\delta_j - \eta_{\delta,j}\mathrm{sat}(r_j/\epsilon_j)) \le \eta_{\delta,j}\epsilon_j/4`
-(the saturated robust term leaves this residual inside the boundary layer; the seed's
-(9.53) holds for the signum only). With :math:`\kappa = \min_j w_j K_j` (the seed writes
+(the saturated robust term leaves this residual inside the boundary layer; the chapter's
+(9.53) holds for the signum only). With :math:`\kappa = \min_j w_j K_j` (the chapter writes
 :math:`K_{max}`; it must be the smallest gain), :math:`\dot V < 0` whenever
 
 .. math::
 
     \|r\| > r_b = \frac{k_\rho B + \sqrt{k_\rho^2 B^2 + 4\kappa C}}{2\kappa}
 
-(:func:`ultimate_bound`). Seed values: :math:`\kappa = 0.3`, :math:`C = 10^{-3}` at l = 198 m, so
+(:func:`ultimate_bound`). The chapter's values: :math:`\kappa = 0.3`, :math:`C = 10^{-3}` at l = 198 m, so
 :math:`r_b \ge 0.058` with K read literally (the :math:`k_\rho B` part is tiny); with K read per
 unit mass (the factory's default, :func:`controllers.tsr.tc.build_parts`) :math:`\kappa = 0.78` and
-:math:`r_b = 0.036`. Like the seed's, this is the set
+:math:`r_b = 0.036`. Like the chapter's, this is the set
 outside which V decreases; the level set of V that contains it (the strict ultimate bound) is
 larger by the spread of :math:`M_{s0}` and the weight-error term.
 """
@@ -238,7 +238,7 @@ def operating_point(context: ControllerContext, nominal, h) -> np.ndarray:
     return np.concatenate((initial_desired_state(context, nominal, h), np.zeros(3)))
 
 
-@register("artc", systems=("tsr",), summary="adaptive robust target capture control, the seed's law (eq. 9.37-9.42)")
+@register("artc", systems=("tsr",), summary="adaptive robust target capture control, the chapter's law (eq. 9.37-9.42)")
 def _make(context: ControllerContext) -> ARTCController:
     gains, nominal, h, impedance, allocator = build_parts(context, ARTCGains, "artc")
     rbf = rbf_from_gains(gains, operating_point(context, nominal, h))

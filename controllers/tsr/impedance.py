@@ -1,4 +1,4 @@
-"""Position-based impedance control (PBIC) outer loop of the TSR capture (seed eq. 9.28-9.30, docs/model/tsr.md).
+"""Position-based impedance control (PBIC) outer loop of the TSR capture (the chapter, eq. 9.28-9.30, docs/model/tsr.md).
 
 One second-order filter per contact place ``i = 1..7`` on the pose ``(x, y, psi)`` (orbital
 frame, m, m, rad)::
@@ -76,7 +76,7 @@ def _vec_field(default, bound: str, doc: str):
 
 @dataclass(frozen=True, eq=False)
 class ImpedanceGains:
-    """Diagonal impedance M_d, B_d, K_d on (x, y, psi) (docs/model/parameters.md = seed Table 9.1)."""
+    """Diagonal impedance M_d, B_d, K_d on (x, y, psi) (docs/model/parameters.md = the chapter's Table 9.1)."""
 
     M_d: np.ndarray = _vec_field((1.0, 1.0, 1.0), "positive", "desired inertia, kg (x, y), kg m^2 (psi)")
     B_d: np.ndarray = _vec_field((5.0, 5.0, 5.0), "nonnegative", "desired damping, N s/m, N m s/rad")

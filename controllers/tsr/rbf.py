@@ -1,4 +1,4 @@
-"""Gaussian RBF network estimating the TSR model uncertainty (seed eq. 9.39-9.40, docs/model/tsr.md).
+"""Gaussian RBF network estimating the TSR model uncertainty (the chapter, eq. 9.39-9.40, docs/model/tsr.md).
 
 Input ``Y = (l, alpha, psi, l', alpha', psi')``, normalised before use::
 

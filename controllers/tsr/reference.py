@@ -1,4 +1,4 @@
-"""Desired TSR state from the desired capture pose (seed eq. 9.43-9.46, docs/model/tsr.md).
+"""Desired TSR state from the desired capture pose (the chapter, eq. 9.43-9.46, docs/model/tsr.md).
 
 The capture pose ``x = (x, y, psi)`` (orbital frame, m, m, rad) is where the capture-area
 centre should be and the gripper's yaw. The reference pose is the handle's
@@ -10,7 +10,7 @@ and its first two derivatives, analytically::
     L     = x_d[:2] - R(psi_r) c,        c = d_b0 + h  (body axes)          (9.44)
     l_r   = |L|,   alpha_r = atan2(L_y, L_x)                                (9.45-9.46)
 
-(the seed's ``arcsin(L_y / l)`` is only right for ``|alpha| <= 90 deg``). Chain rule, with
+(the chapter's ``arcsin(L_y / l)`` is only right for ``|alpha| <= 90 deg``). Chain rule, with
 ``p = R(psi) c`` and ``Jp = (-p_y, p_x)`` (``dp/dpsi``)::
 
     L'  = x_d'[:2]  - psi' Jp

@@ -1,4 +1,4 @@
-r"""Target capture control (TC) of the tethered space robot, the seed's baseline (docs/model/tsr.md).
+r"""Target capture control (TC) of the tethered space robot, the chapter's baseline (docs/model/tsr.md).
 
 Also the parts every TSR capture law shares (:class:`TCController` is the base of
 :class:`controllers.tsr.artc.ARTCController`): gains validation, nominal model from the context,
@@ -12,7 +12,7 @@ Per control period, from a :class:`~tsrsim.systems.tsr.measurement.TSRMeasuremen
    ``(xi_d, xi_d', xi_d'')`` from ``x_d`` with the nominal ``d_b0`` and ``h``;
 3. errors (9.33-9.34) ``e = xi_d - xi`` (alpha and psi entries wrapped to (-pi, pi]),
    ``r = e' + Lambda e``;
-4. the law, with the nominal model in the seed's form (``reduced_model.seed_form`` at the
+4. the law, with the nominal model in the chapter's form (``reduced_model.seed_form`` at the
    measured state: ``M0 = M(xi; p0)``, ``N0 = N(xi, xi'; p0)``, ``G0 = G(xi; p0)``):
 
    .. math::
@@ -22,14 +22,14 @@ Per control period, from a :class:`~tsrsim.systems.tsr.measurement.TSRMeasuremen
    ``Q = (Q_l, Q_alpha / l, Q_psi)`` (N, N, N m); subclasses add terms (:meth:`_add_terms`);
 5. allocation (:mod:`controllers.tsr.allocator`, nominal model): ``u = (T, F_x_O, F_y_O, tau_z)``.
 
-With a perfect model the closed loop is ``M r' + (N + K) r = 0`` (seed form): r decays at
-about ``K_j / M_jj``. The seed's ``K = (0.3, 4.5, 0.3)`` has no units. Read literally (N s/m,
+With a perfect model the closed loop is ``M r' + (N + K) r = 0`` (the chapter's form): r decays at
+about ``K_j / M_jj``. The chapter's ``K = (0.3, 4.5, 0.3)`` has no units. Read literally (N s/m,
 N s/rad, N m s/rad: ``K_units: absolute``, and what :class:`TCController` takes) that is
 ``0.3 / 27`` (l), ``4.5 / 5087`` (alpha: 9e-4 1/s at 200 m) and ``0.3 / 2.6`` (psi) per second,
-far slower than the seed's own settling times; the factories (``controllers.make("tc" | "artc")``)
+far slower than the chapter's own settling times; the factories (``controllers.make("tc" | "artc")``)
 read it per unit mass by default (``K_units: per_unit_mass``): ``K * diag(M0)`` at the desired
 state at t = 0, so r decays at 0.3, 4.5 and 0.3 1/s (:func:`build_parts`; docs/decisions/,
-"The units of the seed's K").
+"The units of the chapter's K").
 
 ``step`` must be called once per control period (the impedance filters are discretised for
 it): consecutive times differ by ``control_dt`` (checked, relative tolerance 1e-6).
@@ -131,9 +131,9 @@ def validated_fields(obj) -> None:
 # ---------------------------------------------------------------------------------- gains
 @dataclass(frozen=True, eq=False)
 class TCGains:
-    """Inner-loop gains of TC (docs/model/parameters.md = seed Table 9.1), per coordinate (l, alpha, psi).
+    """Inner-loop gains of TC (docs/model/parameters.md = the chapter's Table 9.1), per coordinate (l, alpha, psi).
 
-    ``K`` acts on the seed-form ``Q`` (its alpha entry is ``Q_alpha / l``, in N).
+    ``K`` acts on the ``Q`` of the chapter's form (its alpha entry is ``Q_alpha / l``, in N).
     """
 
     Lambda: np.ndarray = vec3_field((2.0, 0.5, 1.0), doc="error-function slope, 1/s")
@@ -166,7 +166,7 @@ class TCState:
     e: np.ndarray = field(default_factory=lambda: np.zeros(3))       # (9.33), angles wrapped
     e_dot: np.ndarray = field(default_factory=lambda: np.zeros(3))
     r: np.ndarray = field(default_factory=lambda: np.zeros(3))       # (9.34)
-    Q: np.ndarray = field(default_factory=lambda: np.zeros(3))       # (9.37), seed form
+    Q: np.ndarray = field(default_factory=lambda: np.zeros(3))       # (9.37), the chapter's form
     u: np.ndarray = field(default_factory=lambda: np.zeros(4))       # (T, F_x_O, F_y_O, tau_z)
 
 
@@ -345,7 +345,7 @@ def nominal_from_context(context: ControllerContext) -> tuple[TSRParams, np.ndar
 
 
 #: readings of the inner-loop gain ``K`` in a params block (``K_units``); docs/decisions/
-#: "The units of the seed's K"
+#: "The units of the chapter's K"
 K_UNITS = ("per_unit_mass", "absolute")
 
 
@@ -358,7 +358,7 @@ def initial_desired_state(context: ControllerContext, nominal: TSRParams, h) -> 
 
 
 def nominal_mass_diagonal(xi_ref, nominal: TSRParams) -> np.ndarray:
-    """``diag(M0(xi_ref))`` of the seed-form nominal model at rest (kg, kg m (the alpha row is
+    """``diag(M0(xi_ref))`` of the nominal model in the chapter's form at rest (kg, kg m (the alpha row is
     divided by l), kg m^2): the factor from a per-unit-mass K (1/s) to an absolute one."""
     M0, _, _ = seed_form(np.asarray(xi_ref, dtype=float), np.zeros(3), nominal)
     return np.diag(M0).copy()
@@ -382,7 +382,7 @@ def build_parts(context: ControllerContext, gains_cls, controller: str):
     ``K_units`` (params): ``"per_unit_mass"`` (default) reads ``K`` in 1/s, the rate at which
     each entry of r decays on the nominal model; the controller's gain is then
     ``K * diag(M0(xi_r0))`` with ``xi_r0`` the desired state at t = 0 (about (8.1 N s/m,
-    22900 N s/rad, 0.78 N m s/rad) for the seed's K). ``"absolute"`` takes ``K`` as N s/m,
+    22900 N s/rad, 0.78 N m s/rad) for the chapter's K). ``"absolute"`` takes ``K`` as N s/m,
     N s/rad, N m s/rad (the literal reading; the controllers' own default when built directly).
 
     The allocator's tension floor: ``params["T_min"]`` if given, else
@@ -407,7 +407,7 @@ def build_parts(context: ControllerContext, gains_cls, controller: str):
     return gains, nominal, h, impedance, allocator
 
 
-@register("tc", systems=("tsr",), summary="target capture control, the seed's baseline without adaptation (docs/model/tsr.md)")
+@register("tc", systems=("tsr",), summary="target capture control, the chapter's baseline without adaptation (docs/model/tsr.md)")
 def _make(context: ControllerContext) -> TCController:
     gains, nominal, h, impedance, allocator = build_parts(context, TCGains, "tc")
     return TCController(gains, nominal, h, context.control_dt, impedance=impedance, allocator=allocator)

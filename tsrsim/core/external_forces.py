@@ -85,7 +85,7 @@ class OrbitalForces:
     Args:
       model, data: the MuJoCo model and data it acts on (arrays are bound once).
       settings: orbital model, rate and switches.
-      disabled_bodies: names of bodies whose forcing is off (e.g. the seed's target).
+      disabled_bodies: names of bodies whose forcing is off (e.g. the chapter's target).
     """
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, settings: OrbitSettings,

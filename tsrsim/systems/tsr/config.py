@@ -17,11 +17,11 @@ _GAMMA2_WHY = "the travel of servo_a1/b1 ends at 150 deg (models/tsr/README.md)"
 
 @dataclass(frozen=True)
 class TetherConfig:
-    n_segments: int = spec(20, doc="capsule segments in the chain (1: the seed's rigid rod)", ge=1, le=120,
+    n_segments: int = spec(20, doc="capsule segments in the chain (1: the chapter's rigid rod)", ge=1, le=120,
                            le_why="the largest chain tested; the cost of a step grows as N^3 and the steps a "
                                   "stable RK4 needs as N^3 (docs/decisions/0107-tether-segment-limit.md)")
     joint: Literal["hinge", "ball"] = spec("hinge", doc="hinge: planar chain; ball: 3-D chain")
-    rho_kg_m: float = spec(0.01, doc="tether line density, kg/m (not given by the seed)", ge=0.0)
+    rho_kg_m: float = spec(0.01, doc="tether line density, kg/m (not given by the chapter)", ge=0.0)
     radius_m: float = spec(0.003, doc="capsule radius, m (visual; no tether contact)", gt=0.0)
 
 
@@ -48,7 +48,7 @@ class TSRTarget:
     velocity_m_s: tuple[float, ...] = spec((0.0, 0.01, 0.0), doc="initial velocity, m/s", len=3)
     yaw_deg: float = spec(0.0, doc="initial yaw about z, deg")
     spin_deg_s: float = spec(1.15, doc="initial spin about z, deg/s")
-    orbital_forcing: bool = spec(False, doc="apply orbital forces to the target (the seed does not)")
+    orbital_forcing: bool = spec(False, doc="apply orbital forces to the target (the chapter does not)")
 
     def __post_init__(self):
         a, b, c = self.inertia_kg_m2
@@ -84,7 +84,7 @@ class FingerSchedule:
 
 @dataclass(frozen=True)
 class ContactConfig:
-    model: Literal["analytic", "mujoco"] = spec("analytic", doc="analytic penalty (seed eq. 9.23-9.26) or MuJoCo's contact")
+    model: Literal["analytic", "mujoco"] = spec("analytic", doc="analytic penalty (the chapter, eq. 9.23-9.26) or MuJoCo's contact")
     k_N_m: float = spec(500.0, doc="contact stiffness k_g, N/m", gt=0.0)
     c_N_s_m: float = spec(0.0, doc="contact damping k_c, N s/m", ge=0.0)
     friction: float = spec(0.0, doc="friction coefficient (mujoco model only; analytic is frictionless)", ge=0.0)

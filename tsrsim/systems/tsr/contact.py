@@ -1,4 +1,4 @@
-"""Gripper-handle contact models (docs/model/contact.md; seed eq. 9.23-9.26).
+"""Gripper-handle contact models (docs/model/contact.md; the chapter, eq. 9.23-9.26).
 
 Contact places are gripper geoms that can touch the target's handle cylinder: finger-link
 capsules (their axis segment is the contact geometry) and the front plane (one face of a
@@ -15,7 +15,7 @@ radius ``r_t``, with ``p_g``, ``p_t`` the closest points of the two axis segment
     T_target = d_t x F,  T_link = d_g x (-F)       d_*: CoM -> contact point (9.25, 9.26)
 
 ``deltadot = n . (v_t - v_g)`` is d(delta)/dt from the velocities of the two bodies at the
-contact point, negative while the bodies approach; the seed's ``k_c deltadot`` is read as
+contact point, negative while the bodies approach; the chapter's ``k_c deltadot`` is read as
 damping that opposes the approach (``-k_c deltadot`` with this sign). A penalty force never
 pulls: when the damping term would make the total tensile it is clipped to zero. For the
 front plane the place is the palm block (the box behind the face, ``max_depth`` thick, its
@@ -685,7 +685,7 @@ def _face_table(model, geom_id: int, face: PlaneFace, place: str) -> list[float]
 
 
 class AnalyticContact:
-    """Penalty contact of the seed (eq. 9.23-9.26) between contact places and the handle.
+    """Penalty contact of the chapter (eq. 9.23-9.26) between contact places and the handle.
 
     Args:
       model, data: the MuJoCo model and data (arrays are bound once).

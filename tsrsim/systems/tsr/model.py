@@ -90,15 +90,15 @@ from tsrsim.paths import models_dir
 H_B = (0.0, 0.45)  # capture-area centre h in body axes, m (docs/model/tsr.md)
 FRONT_PLANE_Y_B = 0.38  # palm face, m
 FINGER_Z0 = 0.08  # fingers a / b at z_b = +/- FINGER_Z0, thumb c at 0, m
-LINK_LENGTHS = (0.25, 0.20)  # first / second link, m (seed 9.3)
+LINK_LENGTHS = (0.25, 0.20)  # first / second link, m (the chapter, section 9.3)
 LINK_RADIUS = 0.02  # r_g, m
 A0_B = (-0.12, 0.42)  # base of fingers a and b (joints a0, b0) in x_b y_b, m
 C0_B = (-0.20, 0.38)  # base of the thumb (joint c0), m
-GAMMA_OPEN = math.radians(120.0)  # gamma1 = gamma3 at the start of the capture (seed 9.3)
-GAMMA_2 = math.radians(120.0)  # gamma2 = gamma4, constant (seed 9.3)
+GAMMA_OPEN = math.radians(120.0)  # gamma1 = gamma3 at the start of the capture (the chapter, section 9.3)
+GAMMA_2 = math.radians(120.0)  # gamma2 = gamma4, constant (the chapter, section 9.3)
 GAMMA_CLOSED = math.radians(52.0)  # closed limit of gamma1 = gamma3 (README: caging geometry)
 GAMMA_THUMB = (math.radians(65.0), math.radians(60.0))  # gamma5, gamma6, held
-GAMMA_RATE = math.radians(-2.0)  # closing rate of gamma1 = gamma3, rad/s (seed 9.3)
+GAMMA_RATE = math.radians(-2.0)  # closing rate of gamma1 = gamma3, rad/s (the chapter, section 9.3)
 
 SERVO_NAMES = ("servo_a0", "servo_a1", "servo_b0", "servo_b1", "servo_c0", "servo_c1")
 FINGER_JOINTS = ("a0", "a1", "b0", "b1", "c0", "c1")
@@ -130,14 +130,14 @@ def _check(cond: bool, name: str, expected: str, found) -> None:
 class TetherParams:
     """Tether chain (docs/model/tsr.md). The build length is the initial deployed length."""
 
-    n_segments: int = 20  # N; N = 1 is the seed's rigid rod (validation case)
+    n_segments: int = 20  # N; N = 1 is the chapter's rigid rod (validation case)
     joint: Literal["hinge", "ball"] = "hinge"  # planar (about z) or 3-D segment joints
     rho_kg_m: float = 0.01  # linear density; segment mass rho * length_m / N, fixed at build
     radius_m: float = 0.003  # capsule radius (visual only: the tether never collides)
-    length_m: float = 198.25  # deployed length at build = initial l (seed 9.3), m
-    initial_alpha_rad: float = math.pi / 2  # in-plane angle of the straight build pose (seed 9.3)
-    initial_ldot_m_s: float = 0.0  # seed 9.3
-    initial_alphadot_rad_s: float = 0.0  # seed 9.3
+    length_m: float = 198.25  # deployed length at build = initial l (the chapter, section 9.3), m
+    initial_alpha_rad: float = math.pi / 2  # in-plane angle of the straight build pose (the chapter, section 9.3)
+    initial_ldot_m_s: float = 0.0  # the chapter, section 9.3
+    initial_alphadot_rad_s: float = 0.0  # the chapter, section 9.3
     tension_max_N: float = math.inf  # reel ctrlrange upper limit; inf (docs/model/tsr.md) -> UNLIMITED_TENSION_N
     reel_damping_N_s_m: float = 0.0  # viscous reel friction on the deployed length
     # Bending damping of the tether at the joints between segments (not at the platform, so
@@ -185,7 +185,7 @@ class GripperParams:
     I_z: float = 0.30  # composite, about the centroid, fingers at the modelled pose, kg m^2
     I_xy: float | None = None  # I_x = I_y; None = I_z (no in-plane gravity-gradient torque)
     d_b: tuple[float, float] = (0.0, 0.25)  # from A to the centroid, body axes, m
-    finger_link_mass_kg: float = 0.01  # each of the 6 links (light: the seed's gripper is rigid)
+    finger_link_mass_kg: float = 0.01  # each of the 6 links (light: the chapter's gripper is rigid)
     finger_kp: float = 500.0  # servo stiffness, N m/rad
     finger_dampratio: float = 1.0  # servo damping as a ratio of critical
     finger_armature: float = 0.05  # reflected rotor inertia of each finger joint, kg m^2
@@ -211,7 +211,7 @@ class GripperParams:
 
 @dataclass(frozen=True)
 class TargetParams:
-    """Target (docs/model/tsr.md-1.2; seed 9.3)."""
+    """Target (docs/model/tsr.md-1.2; the chapter, section 9.3)."""
 
     mass_kg: float = 500.0
     inertia: tuple[float, float, float] = (40.0, 40.0, 40.0)  # principal, body axes, kg m^2
@@ -623,7 +623,7 @@ def segment_axial_forces(model: mujoco.MjModel, data: mujoco.MjData) -> np.ndarr
 
 
 def finger_targets(t: float, gripper: GripperParams = GripperParams(), *, rate: float = GAMMA_RATE) -> np.ndarray:
-    """Servo commands (order SERVO_NAMES) of the seed's schedule at time t (s) from the start of
+    """Servo commands (order SERVO_NAMES) of the chapter's schedule at time t (s) from the start of
     closing: gamma1 = gamma3 = max(gamma_open + rate t, gamma_closed), gamma2 = gamma4 constant,
     thumb held. rad."""
     g1 = max(gripper.initial_gamma_rad[0] + rate * t, gripper.gamma_closed_rad)

@@ -13,7 +13,7 @@ index  name          unit   meaning
 
 Gripper centroid ``r_b = A + R(psi) d_b`` (``d_b``: from ``A`` to the centroid, body axes).
 Equations of motion, derived with sympy by ``tools/derive_reduced_model.py`` (a developer tool; the math,
-assumptions and the comparison with the seed's eq. 9.19 are in docs/decisions/)::
+assumptions and the comparison with the chapter's eq. 9.19 are in docs/decisions/)::
 
     M_s(xi) xi'' + N(xi, xi') xi' + G_s(xi) = tau + F_reel(xi')
 
@@ -27,7 +27,7 @@ assumptions and the comparison with the seed's eq. 9.19 are in docs/decisions/):
 * ``F_reel = (rho l'^2 / 2, 0, 0)`` the kinetic-energy flux of tether mass through the reel
   (zero for the default massless tether, ``rho = 0``).
 
-The seed's form (eq. 9.19) divides the alpha equation by ``l``:
+The chapter's form (eq. 9.19) divides the alpha equation by ``l``:
 ``M xi'' + N xi' + G = Q`` with ``Q = (tau_l, tau_alpha / l, tau_psi)`` (``seed_form``).
 
 Every function evaluates generated plain-``math`` code (``_reduced_model_generated.py``):
@@ -57,7 +57,7 @@ class TSRParams:
       rho: tether line density, kg/m (tether mass ``rho l``; 0: massless tether).
       I_x, I_y: gripper principal inertias about the body x and y axes, kg m^2. They only enter
         the gravity-gradient torque ``3 w^2 (I_x - I_y) sin(psi) cos(psi)``. Both None (default):
-        taken equal, so that torque vanishes (as in the seed). Give both or neither.
+        taken equal, so that torque vanishes (as in the chapter). Give both or neither.
     """
 
     m: float
@@ -176,7 +176,7 @@ def forward_dynamics(xi, xid, tau, p: TSRParams) -> np.ndarray:
 
 
 def seed_form(xi, xid, p: TSRParams) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(M, N, G)`` of the seed's eq. 9.19: ``M xi'' + N xi' + G = Q``,
+    """``(M, N, G)`` of the chapter's eq. 9.19 (the chapter's form): ``M xi'' + N xi' + G = Q``,
     ``Q = (tau_l, tau_alpha / l, tau_psi)``.
 
     The symmetric form with its second row divided by ``l`` (so ``M`` is not symmetric); the
@@ -188,7 +188,7 @@ def seed_form(xi, xid, p: TSRParams) -> tuple[np.ndarray, np.ndarray, np.ndarray
 
 
 def seed_form_terms(l, alpha, psi, l_d, alpha_d, psi_d, p: TSRParams) -> tuple[tuple, tuple, tuple]:
-    """:func:`seed_form` on floats: ``M`` and ``N`` as 9 floats (row-major), ``G`` as 3."""
+    """:func:`seed_form` (the chapter's form) on floats: ``M`` and ``N`` as 9 floats (row-major), ``G`` as 3."""
     M, N, G, _ = _gen.model_terms(l, alpha, psi, l_d, alpha_d, psi_d, *p._args)
     inv_l = 1.0 / l
     M = (*M[:3], M[3] * inv_l, M[4] * inv_l, M[5] * inv_l, *M[6:])
