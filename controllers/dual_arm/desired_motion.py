@@ -1,6 +1,6 @@
 """Desired joint motion for the detumbling stage (docs/model/dual-arm.md, "Desired motion").
 
-The seed gives no reference trajectory; ours stops every coordinate smoothly: each desired
+The paper gives no reference trajectory; ours stops every coordinate smoothly: each desired
 rate decays from its initial value to zero over a detumble time ``T_d``.
 """
 from __future__ import annotations

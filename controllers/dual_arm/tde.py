@@ -1,4 +1,4 @@
-"""Time-delay estimation (TDE) control of the dual-arm robot (seed eq. 5-8, docs/model/dual-arm.md).
+"""Time-delay estimation (TDE) control of the dual-arm robot (the paper, eq. 5-8, docs/model/dual-arm.md).
 
 Also the shared parts of the TDE family: the gain validation helpers, the desired-motion
 factory and the dual-arm context checks that :mod:`controllers.dual_arm.tde_asmc` reuses.
@@ -46,7 +46,7 @@ INERTIA_ESTIMATES = ("diagonal", "nominal_model")
 #: detumble time of the desired motion, s (docs/model/dual-arm.md)
 DEFAULT_T_D = 15.0
 
-# Seed section 5.1 as read in docs/model/dual-arm.md.
+# The paper's section 5.1 as read in docs/model/dual-arm.md (the "paper" gain set).
 SEED_H_BAR = (1.05, 0.02, 0.02, 0.02, 0.36, 0.36, 0.36)  # kg m^2 (base), kg m^2 (joints)
 SEED_K_LAMBDA = tuple(1e-3 * v for v in (3.2, 1.5, 0.9, 0.3, 8.0, 4.8, 1.6))  # 1/s
 SEED_BETA = tuple(1e-3 * v for v in (0.5, 0.06, 0.04, 0.01, 0.06, 0.04, 0.01))  # 1/s
@@ -128,7 +128,7 @@ def scalar_field(default: float, bound: str = "positive", doc: str = ""):
 # ---------------------------------------------------------------------------------- gains
 @dataclass(frozen=True, eq=False)
 class TDEGains:
-    """Gains of the TDE law (docs/model/dual-arm.md), defaults = the seed's printed values.
+    """Gains of the TDE law (docs/model/dual-arm.md), defaults = the paper's printed values.
 
     Every vector has one entry per coordinate ``base_theta, a1, a2, a3, b1, b2, b3``;
     subclasses add fields with the same ``metadata`` and are validated by the same code.
@@ -214,7 +214,7 @@ def _inertia_estimate(value: Any, estimate: str) -> np.ndarray:
 class TDEController:
     r"""TDE control of the 7 coordinates q = (theta_b, q_a1..3, q_b1..3) (docs/model/dual-arm.md).
 
-    Plant (SPEC form of seed eq. 4; Gamma lumps everything but the constant estimate
+    Plant (SPEC form of the paper's eq. 4; Gamma lumps everything but the constant estimate
     :math:`\bar H`): :math:`\bar H \ddot q + \Gamma(t) = \tau`. With the desired motion
     :math:`(q_d, \dot q_d, \ddot q_d)` and L the control period:
 
@@ -224,8 +224,8 @@ class TDEController:
         \hat\Gamma(t) &= \tau(t-L) - \bar H \ddot q(t-L)                    && (7) \\
         \tau(t) &= \hat\Gamma(t) + \bar H\,(\ddot q_d + K_\lambda \dot e + \beta s)   && (8)
 
-    If :math:`\hat\Gamma = \Gamma` the closed loop is :math:`\dot s = -\beta s`, i.e. seed
-    eq. (9) :math:`\ddot e + (K_\lambda + \beta)\dot e + \beta K_\lambda e = 0`. (The seed's
+    If :math:`\hat\Gamma = \Gamma` the closed loop is :math:`\dot s = -\beta s`, i.e. the
+    paper's eq. (9) :math:`\ddot e + (K_\lambda + \beta)\dot e + \beta K_\lambda e = 0`. (The paper's
     Gamma is in acceleration units, :math:`\ddot q = \bar H^{-1}\tau + \Gamma`; SPEC's,
     used here, is :math:`-\bar H` times it.) All gains are diagonal, stored as 7-vectors.
 
@@ -603,7 +603,7 @@ def acted_gains(gains: TDEGains, H_matrix: np.ndarray | None, plan: DetumblePlan
                                T_d_max=plan.T_d, **changes)
 
 
-@register("tde", systems=("dual_arm",), summary="time-delay estimation control (seed eq. 7-8)")
+@register("tde", systems=("dual_arm",), summary="time-delay estimation control (the paper, eq. 7-8)")
 def _make(context: ControllerContext) -> TDEController:
     check_dual_arm_context(context, "tde")
     params = dict(context.params or {})

@@ -1,4 +1,4 @@
-"""TDE + adaptive sliding-mode control, the seed's controller (seed eq. 10-12, docs/model/dual-arm.md).
+"""TDE + adaptive sliding-mode control, the paper's controller (the paper, eq. 10-12, docs/model/dual-arm.md).
 
 The TDE part is :class:`controllers.dual_arm.tde.TDEController`; this module adds the switching term
 ``H_bar K_l(t) sgn_delta(s)`` with its adaptive gains.
@@ -45,7 +45,7 @@ __all__ = [
     "sat_signum",
 ]
 
-# Seed section 5.1 as read in docs/model/dual-arm.md (axis order base_theta, a1, a2, a3, b1, b2, b3).
+# The paper's section 5.1 as read in docs/model/dual-arm.md (axis order base_theta, a1, a2, a3, b1, b2, b3).
 SEED_DELTA = 0.001  # boundary-layer width, rad/s
 SEED_EPS = (0.12,) + (0.08,) * 6  # band of the adaptive law, rad/s
 SEED_PHI = (1.004,) + (360.0,) * 3 + (300.0,) * 3  # while k > 0
@@ -68,13 +68,13 @@ GAIN_SETS: dict[str, dict[str, Any]] = {
         "alpha0": SEED_ALPHA0,
     },
 }
-# "tuned" = the seed set with the entries changed after running the MuJoCo plant (docs/model/dual-arm.md:
-# keep both sets; docs/decisions/ says why). The seed's diagonal H_bar violates the TDE
+# "tuned" = the "paper" set with the entries changed after running the MuJoCo plant (docs/model/dual-arm.md:
+# keep both sets; docs/decisions/ says why). The paper's diagonal H_bar violates the TDE
 # stability condition ||I - M^-1 H_bar|| < 1 in our geometry (2.12 at the grasp: arm b's
 # H_bar = 0.36 exceeds twice its smallest effective inertia, 0.115 kg m^2), and the loop
 # diverges within 0.15 s. The tuned estimate is a constant full matrix: 0.05 x the robot's
 # effective inertia with the NOMINAL target at the grasp configuration (the same matrix for
-# cases A-E, which the controller is not told). Every other gain is the seed's.
+# cases A-E, which the controller is not told). Every other gain is the paper's.
 _TUNED_OVERRIDES: dict[str, Any] = dict(TUNED_INERTIA)
 GAIN_SETS["tuned"] = {**GAIN_SETS["paper"], **_TUNED_OVERRIDES}
 
@@ -85,7 +85,7 @@ GAIN_SETS["tuned"] = {**GAIN_SETS["paper"], **_TUNED_OVERRIDES}
 
 @dataclass(frozen=True, eq=False)
 class TDEASMCGains(TDEGains):
-    """TDE gains plus the switching and adaptive-law parameters; defaults = the seed set."""
+    """TDE gains plus the switching and adaptive-law parameters; defaults = the "paper" set."""
 
     delta: float = scalar_field(SEED_DELTA, doc="boundary-layer width of sgn_delta, rad/s")
     eps: np.ndarray = vector_field(SEED_EPS, doc="adaptive-law band: k grows while |s| >= eps, rad/s")
@@ -157,7 +157,7 @@ def k_max_for_limits(H_bar: np.ndarray, limit) -> np.ndarray:
 
 
 def sat_signum(s: np.ndarray, delta: float, out: np.ndarray | None = None) -> np.ndarray:
-    """Boundary-layer signum (seed eq. 11, SPEC reading): sat(s_i / delta), in [-1, 1]
+    """Boundary-layer signum (the paper, eq. 11, SPEC reading): sat(s_i / delta), in [-1, 1]
     (:func:`controllers.dual_arm.tde_law.sat_signum_into`, the law's own)."""
     s = np.ascontiguousarray(s, dtype=float)
     out = np.empty_like(s) if out is None else out
@@ -166,7 +166,7 @@ def sat_signum(s: np.ndarray, delta: float, out: np.ndarray | None = None) -> np
 
 
 def adaptive_gain_rate(k: np.ndarray, s: np.ndarray, gains: TDEASMCGains, out: np.ndarray | None = None) -> np.ndarray:
-    r"""The adaptive law (seed eq. 12 as read in docs/model/dual-arm.md): dk_i/dt per axis.
+    r"""The adaptive law (the paper's eq. 12 as read in docs/model/dual-arm.md): dk_i/dt per axis.
 
     .. math::
 
@@ -179,7 +179,7 @@ def adaptive_gain_rate(k: np.ndarray, s: np.ndarray, gains: TDEASMCGains, out: n
 
     i.e. for k_i > 0: ``+phi |s|/alpha`` outside the band (|s_i| >= eps_i), ``-phi alpha/|s|``
     inside; at k_i = 0 (``k_i <= 0`` is read as 0): ``+phi0 |s|/alpha0`` (never negative).
-    theta is per axis (SPEC), not the seed's infinity norm of s. In the ``1/|s|`` branch
+    theta is per axis (SPEC), not the paper's infinity norm of s. In the ``1/|s|`` branch
     |s_i| is floored at 1e-12 rad/s to keep the rate finite.
 
     Args:
@@ -198,7 +198,7 @@ def adaptive_gain_rate(k: np.ndarray, s: np.ndarray, gains: TDEASMCGains, out: n
 
 
 class TDEASMCController(TDEController):
-    r"""TDE + adaptive sliding mode (seed eq. 10-12, docs/model/dual-arm.md).
+    r"""TDE + adaptive sliding mode (the paper, eq. 10-12, docs/model/dual-arm.md).
 
     .. math::
 
@@ -217,11 +217,11 @@ class TDEASMCController(TDEController):
     (explicit Euler over one control period, then projected onto [0, k_max]; a clipped gain
     is exactly 0, so its next rate uses the k = 0 rule).
 
-    **Anti-windup** (beyond the seed, for saturated actuators): if the torque applied over
+    **Anti-windup** (beyond the paper, for saturated actuators): if the torque applied over
     the period just ended (what :meth:`record_applied` reported) differs from the command
     :math:`\tau_j` on any axis, no gain grows over it (:math:`\dot k_j` is replaced by
     :math:`\min(\dot k_j, 0)`; every axis, as the full-matrix H_bar couples them). Without
-    saturation both are the same floats and the law is the seed's. ``k_max`` (default from
+    saturation both are the same floats and the law is the paper's. ``k_max`` (default from
     the torque limits, :func:`k_max_for_limits`; inf where unlimited) bounds each gain.
     """
 
@@ -252,7 +252,7 @@ class TDEASMCController(TDEController):
         self.law_state[0]["k"] = self.gains.k0
 
 
-@register("tde_asmc", systems=("dual_arm",), summary="TDE + adaptive sliding mode, the seed's law (eq. 10-12)")
+@register("tde_asmc", systems=("dual_arm",), summary="TDE + adaptive sliding mode, the paper's law (eq. 10-12)")
 def _make(context: ControllerContext) -> TDEASMCController:
     check_dual_arm_context(context, "tde_asmc")
     params = dict(context.params or {})

@@ -37,4 +37,4 @@ class TorqueLimits:
 class DualArmConfig:
     target: DualArmTarget = spec(default_factory=DualArmTarget, doc="grasped target")
     initial: DualArmInitial = spec(default_factory=DualArmInitial, doc="state just after the grasp (Table 3)")
-    torque_limits: TorqueLimits = spec(default_factory=TorqueLimits, doc="actuator saturation (beyond the seed)")
+    torque_limits: TorqueLimits = spec(default_factory=TorqueLimits, doc="actuator saturation (beyond the paper)")
