@@ -1,4 +1,4 @@
-# The capture (seed 000) under dispersed initial conditions, for ARTC and TC with the analytic
+# The capture (the chapter) under dispersed initial conditions, for ARTC and TC with the analytic
 # and the MuJoCo contact: target spin rate, the handle's offset across the approach (the
 # scenario has no key for the handle's place on the target, so the target itself, and its
 # handle with it, is offset along the orbital x axis: tsr.target.position_m[0]), initial

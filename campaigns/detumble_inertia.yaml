@@ -1,4 +1,4 @@
-# The detumble seed's robustness claim as statistics (seed 001, Table 4): the target's mass and
+# The paper's robustness claim for the detumble as statistics (its Table 4): the target's mass and
 # inertia dispersed by 10 % (1 sigma, truncated at +-30 %) around each of the cases A-E, with
 # the joint and base torques limited to 10 N m and joint-sensor noise: the angles with an
 # encoder-grade white noise (1e-4 rad, 1 sigma), the rates swept over no noise, 1e-4 and

@@ -1,20 +1,20 @@
-# Large-inertia detumble (seed 001, docs/model/dual-arm.md): the planar dual-arm robot has just grasped a
+# Large-inertia detumble (the paper, docs/model/dual-arm.md): the planar dual-arm robot has just grasped a
 # 200 kg / 220 kg m^2 target spinning at -0.175234 rad/s and removes the compound system's
-# angular momentum. Orbital forces are off, as in the seed (orbit.enabled=true turns them on).
+# angular momentum. Orbital forces are off, as in the paper (orbit.enabled=true turns them on).
 name: detumble
 system: dual_arm
 description: dual-arm robot detumbles a grasped large-inertia target (nominal case)
 seed: 0
 duration_s: 30.0
 physics:
-  timestep_s: 0.005      # the seed's step size
+  timestep_s: 0.005      # the paper's step size
   integrator: RK4
 control:
   period_s: 0.005        # L, the TDE delay
 controller:
-  name: tde_asmc         # the seed's TDE + adaptive sliding mode (--controller tde | none)
+  name: tde_asmc         # the paper's TDE + adaptive sliding mode (--controller tde | none)
   params:
-    gain_set: tuned      # "seed": the printed gains (they diverge in our model, docs/decisions/)
+    gain_set: tuned      # "paper": the printed gains (they diverge in our model, docs/decisions/)
     T_d: 15.0            # detumble time of the desired motion, s
 orbit:
   enabled: false
@@ -34,7 +34,7 @@ dual_arm:
     arm_b_rate_rad_s: [0.00934, -0.0108, 0.0107]
     zero_linear_momentum: true
   torque_limits:
-    base_N_m: null       # the seed applies no limits
+    base_N_m: null       # the paper applies no limits
     joint_N_m: null
 log:
   frame_rate_hz: 25.0   # foxglove.FrameTransforms rate (state is logged every control step)

@@ -1,4 +1,4 @@
-# Case A of the seed's Table 4: the nominal detumble with a 180.0 kg / 198.0 kg m^2 target.
+# Case A of the paper's Table 4: the nominal detumble with a 180.0 kg / 198.0 kg m^2 target.
 extends: detumble.yaml
 name: detumble_case_a
 description: dual-arm detumble, Table 4 case A (target 180.0 kg, 198.0 kg m^2)

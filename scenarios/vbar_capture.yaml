@@ -1,7 +1,7 @@
-# -V-bar capture of a spinning 500 kg target by a tethered gripper (seed 000, docs/model/tsr.md).
+# -V-bar capture of a spinning 500 kg target by a tethered gripper (the chapter, docs/model/tsr.md).
 # The platform sits at the origin of its orbital frame; the tether (198.25 m) points along
 # +y (alpha = 90 deg, along-track) toward the target 200 m ahead; Hill forcing acts on every
-# body but the target (the seed's target ignores the orbit).
+# body but the target (the chapter's target ignores the orbit).
 name: vbar_capture
 system: tsr
 description: tethered gripper captures a spinning 500 kg target by its handle (-V-bar)
@@ -11,9 +11,9 @@ physics:
   timestep_s: 0.005      # RK4: capture metrics within 2e-4 of 1 ms and 2 ms (docs/decisions/)
   integrator: RK4
 control:
-  period_s: 0.01         # the seed does not give one; 100 Hz
+  period_s: 0.01         # the chapter does not give one; 100 Hz
 controller:
-  name: artc             # the seed's adaptive robust controller (--controller tc | none)
+  name: artc             # the chapter's adaptive robust controller (--controller tc | none)
   params: {}
 orbit:
   enabled: true
@@ -23,7 +23,7 @@ tsr:
   tether:
     n_segments: 20
     joint: hinge         # planar chain (ball: 3-D)
-    rho_kg_m: 0.01       # not given by the seed (docs/model/tsr.md): results are sensitive to it
+    rho_kg_m: 0.01       # not given by the chapter (docs/model/tsr.md): results are sensitive to it
     radius_m: 0.003
   gripper:               # actual plant (Table 9.1)
     mass_kg: 20.0
@@ -53,7 +53,7 @@ tsr:
     gamma1_rate_deg_s: -2.0
     gamma1_closed_deg: null   # the model's caging angle
     gamma2_deg: 120.0
-    start_s: 20.0        # not given by the seed; the handle enters the open side at ~36-39 s (docs/decisions/)
+    start_s: 20.0        # not given by the chapter; the handle enters the open side at ~36-39 s (docs/decisions/)
   contact:
     model: analytic      # analytic | mujoco (--set tsr.contact.model=mujoco)
     k_N_m: 500.0

@@ -1,7 +1,7 @@
 <!--
   Planar dual-arm free-floating space robot with a rigidly grasped target (tsrsim, docs/model/dual-arm.md-2.2).
   Robot only; scene.xml adds the world. All motion is in the orbital x-y plane (z = orbit normal).
-  The target's mass and inertia here are the seed's nominal values; scenarios override them
+  The target's mass and inertia here are the paper's nominal values; scenarios override them
   when the model is built (tsrsim.systems.dual_arm), never by copying this file.
 -->
 <mujoco model="dual_arm">

@@ -1,5 +1,5 @@
 <!--
-  Gripper of the tethered space robot (tsrsim, docs/model/tsr.md-1.2; seed 000, sections 9.1.3 and 9.3).
+  Gripper of the tethered space robot (tsrsim, docs/model/tsr.md-1.2; the chapter, sections 9.1.3 and 9.3).
   Gripper only; tsrsim.systems.tsr_model attaches it to the end of the tether (or frees it) and
   applies the scenario's mass, inertia, d_b and servo gains. Geometry, angle conventions, the
   caging and entry numbers and why the fingers sit where they do: README.md.
@@ -7,7 +7,7 @@
   Body frame O_b x_b y_b z_b: origin = the gripper centroid (composite CoM with the fingers at the
   modelled pose below), +y_b forward toward the capture area, z_b parallel to the orbit normal.
   Fingers move in the x_b y_b plane; every finger of this file has the same convention, and its
-  joint positions are the seed's gamma_i (qpos = gamma, via `ref`):
+  joint positions are the chapter's gamma_i (qpos = gamma, via `ref`):
     first joint  (a0: gamma1, b0: gamma3, c0: gamma5): angle of the first link from +x_b,
                  counter-clockwise about +z_b (axis +z). Decreasing gamma1 closes a and b.
     second joint (a1: gamma2, b1: gamma4, c1: gamma6): flexion of the second link from the first
@@ -63,7 +63,7 @@
       <!-- Knuckle carrying the bases of a and b 0.04 m in front of the palm (visual: the first
            links and the palm shield it from the handle). -->
       <geom name="ab_knuckle" class="gripper_visual" type="box" pos="-0.12 0.40 0" size="0.025 0.02 0.10"/>
-      <!-- Tether attachment point A = -d_b, d_b = (0, 0.25) m from A to O_b (seed 9.3, actual plant). -->
+      <!-- Tether attachment point A = -d_b, d_b = (0, 0.25) m from A to O_b (the chapter, section 9.3, actual plant). -->
       <site name="attach" pos="0 -0.25 0"/>
       <site name="thrust_site" pos="0 0 0"/>
       <site name="capture_center" pos="0 0.45 0"/>

@@ -1,5 +1,5 @@
 <!--
-  Capture target of the tethered-space-robot scenario (tsrsim, docs/model/tsr.md-1.2; seed 000, section 9.3).
+  Capture target of the tethered-space-robot scenario (tsrsim, docs/model/tsr.md-1.2; the chapter, section 9.3).
   Target only; tsrsim.systems.tsr_model attaches it to the world, with the scenario's mass, inertia,
   position and yaw. Body frame = the target's centroid; the handle t1t2 is parallel to the target
   z axis through the target-frame point (0.08, -1) m.
@@ -26,7 +26,7 @@
   <worldbody>
     <body name="target" childclass="target">
       <freejoint name="target_free"/>
-      <!-- Seed: 500 kg, I_z = 40 kg m^2; I_x = I_y = 40 (docs/model/tsr.md). -->
+      <!-- The chapter: 500 kg, I_z = 40 kg m^2; I_x = I_y = 40 (docs/model/tsr.md). -->
       <inertial pos="0 0 0" mass="500" diaginertia="40 40 40"/>
       <!-- A uniform cube of 500 kg with I = 40 kg m^2 has side sqrt(6 I / m) = 0.693 m. -->
       <geom name="target_body" class="target_visual" type="box" size="0.3464 0.3464 0.3464"/>
