@@ -27,7 +27,7 @@ overrides: {duration_s: 0.1}
 samples: 2
 seed: 9
 dispersions:
-  controller.params.gain_set: {dist: grid, values: [tuned, seed]}
+  controller.params.gain_set: {dist: grid, values: [tuned, paper]}
   sensors.qd.noise_std: {dist: grid, values: [0.0, 0.01]}
   dual_arm.initial.arm_a_deg[1]: {dist: normal, mean: -102.0, std: 1.0}
 metrics: [momentum_reduction]
@@ -137,11 +137,11 @@ def test_report_comparison_and_grid_tables(one):
 
     rows = read_results(one).to_pylist()
     text = write_report(one).read_text()
-    assert "## `controller.params.gain_set`: tuned against seed" in text
-    ok = {g: sum(r["success"] for r in rows if r["set.controller.params.gain_set"] == g) for g in ("tuned", "seed")}
+    assert "## `controller.params.gain_set`: tuned against paper" in text
+    ok = {g: sum(r["success"] for r in rows if r["set.controller.params.gain_set"] == g) for g in ("tuned", "paper")}
     line = next(ln for ln in text.splitlines() if ln.startswith("| all samples |") and "tuned" not in ln
-                and f"| {ok['tuned']}/4 | {ok['seed']}/4 |" in ln)
-    assert f"{prob_greater(ok['tuned'], 4, ok['seed'], 4):.3f}" in line
+                and f"| {ok['tuned']}/4 | {ok['paper']}/4 |" in ln)
+    assert f"{prob_greater(ok['tuned'], 4, ok['paper'], 4):.3f}" in line
     assert "## Success over the grid" in text
     assert "`sensors.qd.noise_std` = 0.01" in text
 

@@ -13,7 +13,7 @@ from tsrsim.campaign.store import read_results
 from tsrsim.cli import main
 
 # Short detumble runs (0.2 s). The mass is dispersed over a range that holds negative values
-# (an invalid scenario: an 'error' row); gain_set 'seed' diverges at 0.15 s (a 'diverged' row).
+# (an invalid scenario: an 'error' row); gain_set 'paper' diverges at 0.15 s (a 'diverged' row).
 CAMPAIGN = """\
 name: run_test
 scenario: detumble
@@ -21,7 +21,7 @@ overrides: {duration_s: 0.2}
 samples: 3
 seed: 11
 dispersions:
-  controller.params.gain_set: {dist: grid, values: [tuned, seed]}
+  controller.params.gain_set: {dist: grid, values: [tuned, paper]}
   dual_arm.target.mass_kg: {dist: uniform, low: -100.0, high: 400.0}
 metrics: [momentum_reduction]
 success:
@@ -63,7 +63,7 @@ def test_rows_statuses_and_failures_recorded(camp_file, reference):
         if m <= 0:
             assert r["status"] == "error" and "dual_arm.target.mass_kg" in r["error"] and not r["success"]
             assert r["metric.momentum_reduction"] is None
-        elif r["set.controller.params.gain_set"] == "seed":
+        elif r["set.controller.params.gain_set"] == "paper":
             assert r["status"] == "diverged" and r["t_end_s"] == pytest.approx(0.15) and not r["success"]
             assert "simulation failed" in r["error"]
         else:

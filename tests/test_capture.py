@@ -1,17 +1,17 @@
 """The -V-bar capture end to end on our simulation (issue 5), with each contact model.
 
 60 s runs of the bundled scenario (docs/model/parameters.md's initial state: the gripper a quarter turn from
-the capture attitude; the seed's gains with K read per unit mass, docs/decisions/ "The units
-of the seed's K"). What holds and is checked: the run completes, every tether segment carries
+the capture attitude; the chapter's gains with K read per unit mass, docs/decisions/ "The units
+of the chapter's K"). What holds and is checked: the run completes, every tether segment carries
 tension (MuJoCo's constraint forces), contact forces push the handle away, both contact models
 report the 7 places in one format, both controllers bring l,
 alpha and psi to the reference within the bounds below, the handle ends caged by the closed
 fingers and with small relative motion (captured) with every controller and contact model,
-ARTC tracks the approach more accurately than TC (the seed's claim), and the free
+ARTC tracks the approach more accurately than TC (the chapter's claim), and the free
 response runs, logs and replays exactly.
 
 Bounds (stated from the cage, not from the runs): on the approach (30 s to the first touch of
-the closing fingers, after the 90 deg yaw slew) |e_l| and |l e_alpha| <= 0.01 m (the seed's
+the closing fingers, after the 90 deg yaw slew) |e_l| and |l e_alpha| <= 0.01 m (the chapter's
 l band) and |e_psi| <= 4 deg (r_t / |d_b0 + h| = 0.05 / 0.75 rad: the capture centre within
 one handle radius); over the last 5 s, caged, |e_l| and |l e_alpha| <= r_t = 0.05 m and
 |e_psi| <= 5 deg (the grip, not the reference, holds the gripper then).
@@ -161,7 +161,7 @@ def test_cage_criterion_sees_a_handle_that_left(tmp_path):
 
 @pytest.mark.parametrize("contact", ["analytic", "mujoco"])
 def test_artc_tracks_the_approach_better_than_tc(contact, tmp_path):
-    """The seed's claim (docs/model/tsr.md), on the approach: ARTC's l settles first (0.01 m band) and its
+    """The chapter's claim (docs/model/tsr.md), on the approach: ARTC's l settles first (0.01 m band) and its
     yaw error is smaller. Own runs (the fixture is per variant)."""
     out = {}
     for ctrl in ("artc", "tc"):

@@ -36,7 +36,7 @@ H = (0.0, 0.45)  # m, capture-area centre (body)
 NOMINAL = TSRParams(m=25.0, I_z=0.36, d_b=(0.0, 0.30), w=0.001033, rho=0.01)
 ACTUAL = TSRParams(m=20.0, I_z=0.30, d_b=(0.0, 0.25), w=0.001033, rho=0.01)
 HANDLE = np.array([0.08, 199.0])  # m, handle axis at t = 0 (target at (0, 200), yaw 0)
-# docs/model/parameters.md initial state in our convention (the seed's psi = 90 deg is our 0)
+# docs/model/parameters.md initial state in our convention (the chapter's psi = 90 deg is our 0)
 X0 = np.array([198.25, math.pi / 2, 0.0, 0.0, 0.0, math.radians(5.0)])
 EXTRA = {"nominal": {"m": 25.0, "I_z": 0.36, "d_b": (0, 0.30), "rho": 0.01, "w": 0.001033}, "h": H}
 
@@ -57,7 +57,7 @@ def context(name_params=None, **kw):
 
 
 def simulate(ctrl, plant: TSRParams, T: float, dt: float = DT, rho_dist=(0.0, 0.0, 0.0), x0=X0):
-    """Closed loop on the reduced model for T s; ``rho_dist``: a constant seed-form term on
+    """Closed loop on the reduced model for T s; ``rho_dist``: a constant term (the chapter's form) on
     the plant's left side, ``M xi'' + N xi' + G + rho_dist = Q``. Returns times, states and
     the controller's r (and Theta_hat norm for ARTC) per control step."""
     rho_dist = np.asarray(rho_dist, float)
@@ -266,7 +266,7 @@ def test_tc_converges_on_the_actual_gripper():
     ACTUAL parameters (m 20 kg, I_z 0.30, d_b (0, 0.25)) and the controller's nominal ones.
 
     Observed (docs/decisions/, "TSR capture control"): psi settles in ~15 s to a -0.08 deg offset
-    (the mismatch acting through the alpha-psi coupling of M0); the seed's K_2 = 4.5 N s/rad
+    (the mismatch acting through the alpha-psi coupling of M0); the chapter's K_2 = 4.5 N s/rad
     on Q_alpha / l gives alpha a stiffness of 2.25 N/rad against a 5000 kg m inertia, so alpha
     stays within 0.035 deg of the reference without converging in 60 s; l drifts by mm.
     """
@@ -287,7 +287,7 @@ RHO_DIST = np.array((0.05, 0.005, 0.05))  # N, N, N m: beyond the robust term's 
 
 @pytest.mark.parametrize("units,r_b_range", [("absolute", (0.05, 0.07)), ("per_unit_mass", (0.03, 0.04))])
 def test_artc_drives_r_into_the_lyapunov_bound(units, r_b_range):
-    """Plant = nominal model + a known constant uncertainty rho (seed form). The ideal weights
+    """Plant = nominal model + a known constant uncertainty rho (the chapter's form). The ideal weights
     for it (minimum norm, exact at the settling point Y*) give r_b (controllers.tsr.artc); r must
     end inside it, TC's r must not, and |Theta_hat|_F stays below Phi_sup / k_rho. For both
     readings of K (r_b 0.058 literal, 0.036 per unit mass)."""
@@ -413,7 +413,7 @@ def test_psi_slew_leaves_the_length_error_in_the_slow_mode():
     reach the handle"): with an EXACT model (plant = nominal), no contact and a static handle,
     the 90 deg initial yaw error alone leaves r_l = e_l' + 2 e_l near 0.4 m/s. The psi feedback
     K_3 r_psi acts on l through M_s13 = -m d_perp, and r_l then decays at the slow rate of
-    M_s^-1 K (0.010 1/s on the nominal model with the seed's K = 0.3 on l and psi read in
+    M_s^-1 K (0.010 1/s on the nominal model with the chapter's K = 0.3 on l and psi read in
     N s/m and N m s/rad, ``K_units: absolute``). From psi(0) = 0 it does not happen; with K
     read per unit mass (the default) the slow rate is 0.158 1/s and e_l is small by 10 s."""
     x90 = X0.copy()
@@ -440,7 +440,7 @@ def test_psi_slew_leaves_the_length_error_in_the_slow_mode():
 
 @pytest.mark.parametrize("name", ["tc", "artc"])
 def test_step_is_the_law_of_eq_9_37(name):
-    """One step against the equation assembled here from the parts (reference, seed form,
+    """One step against the equation assembled here from the parts (reference, the chapter's form,
     allocator's realised Q): e, r, Q and u are what (9.33)-(9.37) give, and the last step's
     values are the named record the log reads."""
     ctrl = controllers.make(name, context())

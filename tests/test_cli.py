@@ -121,6 +121,7 @@ def test_corrupt_and_truncated_logs(tmp_path, short_log):
 
 def test_divergence_exits_1_and_finalises_the_log(tmp_path):
     out = tmp_path / "div.mcap"
+    # gain_set "seed": the former name of "paper", still accepted on the command line
     r = tsrsim("run", "detumble", "--set", "controller.params.gain_set=seed", "--out", out, "--quiet")
     assert r.returncode == 1, r.stderr
     assert "simulation failed at t =" in r.stderr and "Traceback" not in r.stderr

@@ -4,7 +4,7 @@ The analytic plant: 7 decoupled axes ``M qdd + Gamma(t, q, qd) = tau`` with cons
 M, a smooth nonlinear Gamma (spring, viscous and quadratic damping, a sinusoidal
 disturbance), the command held over each control period (zero-order hold) and integrated
 with RK4 sub-steps. With ``H_bar = M`` and a perfect estimate the TDE closed loop is
-``s' = -beta s`` (seed eq. 9); the tests measure how close the sampled loop comes.
+``s' = -beta s`` (the paper, eq. 9); the tests measure how close the sampled loop comes.
 """
 from __future__ import annotations
 
@@ -28,7 +28,7 @@ from controllers.dual_arm.tde_asmc import (
 )
 
 N = 7
-M_PLANT = np.array([1.05, 0.02, 0.02, 0.02, 0.36, 0.36, 0.36])  # kg m^2, the seed's H_bar
+M_PLANT = np.array([1.05, 0.02, 0.02, 0.02, 0.36, 0.36, 0.36])  # kg m^2, the paper's H_bar
 W0 = np.linspace(0.5, 1.5, N)  # rad/s, spring stiffness as a natural frequency
 ZETA, NL = 0.3, 0.5  # 1/s, 1/rad: viscous and quadratic damping (per unit inertia)
 A_DIST, OMEGA_DIST, PHASE_DIST = 0.8, 2.0, np.linspace(0.0, 3.0, N)  # rad/s^2, rad/s, rad
@@ -231,7 +231,7 @@ def test_tde_checks_period_and_exact_acceleration():
 
 
 # ------------------------------------------------------ TDE: the analytic closed loop s' = -beta s
-BETA_TEST = 2.0  # 1/s, larger than the seed's so the decay is visible in 2 s
+BETA_TEST = 2.0  # 1/s, larger than the paper's so the decay is visible in 2 s
 Q_REF0, QD_REF0 = np.linspace(-1.0, 1.0, N), np.linspace(-0.4, 0.4, N)
 Q_PLANT0 = Q_REF0 - 0.3 * np.cos(np.arange(N))  # start off the reference: s(0) != 0
 QD_PLANT0 = QD_REF0 + 0.5 * np.sin(np.arange(N) + 1.0)
@@ -298,7 +298,7 @@ def test_tde_finite_difference_converges_with_period():
 
 
 # ----------------------------------------------------------------------- TDE-ASMC: the laws
-SEED = TDEASMCGains()  # defaults = the seed set
+SEED = TDEASMCGains()  # defaults = the paper's set
 
 
 def test_boundary_layer_signum():
@@ -326,7 +326,7 @@ def test_adaptive_law_rules_on_synthetic_sliding_variables():
         kdot = adaptive_gain_rate(np.zeros(N), s, SEED)
         np.testing.assert_allclose(kdot, phi0 * np.abs(s) / alpha0, rtol=1e-14)
         assert np.all(kdot >= 0)
-    # Mixed axes pick their own rule (theta per axis, not the seed's infinity norm).
+    # Mixed axes pick their own rule (theta per axis, not the paper's infinity norm).
     k = np.array([0.0, 1.0, 1.0, 0.0, 2.0, 0.0, 3.0])
     s = eps * np.array([2.0, 2.0, 0.5, 0.5, -3.0, -0.1, -0.2])
     expected = np.where(k == 0, phi0 * np.abs(s) / alpha0,
@@ -339,7 +339,7 @@ def test_adaptive_gain_integration_in_the_controller():
 
     Phase A |s| = 1.5 eps: grows (first step by the k = 0 rule). Phase B |s| = 1e-4 rad/s,
     inside: falls, is clipped to exactly 0, never below. Phase C, inside at k = 0: re-grows
-    by the k = 0 rule, then falls back to 0 (the seed's law chatters at 0 inside the band).
+    by the k = 0 rule, then falls back to 0 (the paper's law chatters at 0 inside the band).
     """
     L = 0.01
     c = TDEASMCController(SEED, ZeroMotion(), L)
@@ -384,14 +384,14 @@ def test_tde_asmc_law_at_the_first_step():
 
 
 def test_tde_asmc_drives_sliding_variables_into_the_band_in_finite_time():
-    """Seed gains, finite-difference qdd, L = 0.005 s (the seed's step), plant inertia 1.25 x
+    """The paper's gains, finite-difference qdd, L = 0.005 s (the paper's step), plant inertia 1.25 x
     H_bar (an estimate 20 % low). From |s_i(0)| = 2 eps_i:
 
     * TDE alone (beta ~ 1e-5..5e-4 1/s) leaves every |s_i| above eps_i for the 3 s run;
     * TDE-ASMC brings every |s_i| below eps_i: k grows at phi/alpha |s| (11.8 |s| on the
       joints), s' ~ -k, so |s| loses eps after ~ sqrt(2 eps/(11.8 * 1.5 eps)) ~ 0.35 s;
       required before 1 s. Afterwards the law lets |s_i| touch the band's edge and pushes it
-      back (k collapses inside, re-grows outside: seed eq. 21's bounded excursions); required
+      back (k collapses inside, re-grows outside: the bounded excursions of the paper's eq. 21); required
       |s_i| <= 1.05 eps_i (measured <= 1.002) and k >= 0 throughout.
     """
     L, M = 0.005, 1.25 * M_PLANT

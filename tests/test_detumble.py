@@ -1,6 +1,6 @@
-"""The seed's detumble claims, checked on our simulation (docs/model/dual-arm.md, issue 3).
+"""The paper's detumble claims, checked on our simulation (docs/model/dual-arm.md, issue 3).
 
-Each scenario runs 30 s at the seed's 5 ms step with the tuned gain set. Tolerances:
+Each scenario runs 30 s at the paper's 5 ms step with the tuned gain set. Tolerances:
 target spin below 1 % of its initial value; momentum reduction >= 95 %; every |s_i|
 inside eps_i after a finite time and until the end; base attitude drift bounded by 0.01 rad
 (the desired base motion alone drifts 0.000566 * 15 / 2 = 0.0042 rad).
@@ -55,9 +55,9 @@ def test_linear_momentum_conserved_under_control(run):
 
 
 def test_seed_gains_diverge_and_are_reported():
-    """The seed's printed gains are unstable in our geometry (docs/decisions/): the run
+    """The paper's printed gains are unstable in our geometry (docs/decisions/): the run
     must stop with a divergence report, not silently continue."""
-    sc = load_scenario("detumble", ["controller.params.gain_set=seed", "duration_s=2"])
+    sc = load_scenario("detumble", ["controller.params.gain_set=paper", "duration_s=2"])
     res = Simulation(sc).run(None)
     assert res.status == "diverged" and res.t_end < 1.0
     # At the step where it appears: an absurd state (beyond MuJoCo's bound, inside one RK4

@@ -1,6 +1,6 @@
 """The detumble within actuator torque limits (issue 10, item 1; docs/decisions/0101).
 
-Targets, from runs of 300 s at the seed's 5 ms step (tuned gains): every actuator limited to
+Targets, from runs of 300 s at the paper's 5 ms step (tuned gains): every actuator limited to
 2 N m, every actuator to 1 N m, the joints to 2 N m with the base unlimited (both ``tde`` and
 ``tde_asmc``), and targets A-E at 1 N m (``tde_asmc``): no divergence, momentum reduction
 >= 0.99 at the end, |L(t)| never above 1.02 |L0|, the base attitude bounded.
@@ -197,7 +197,7 @@ def test_requested_T_d_kept_when_told_and_warned():
 def _asmc(anti_windup, k_max=None):
     from controllers.dual_arm.tde_asmc import TDEASMCController, TDEASMCGains
 
-    params = {"gain_set": "seed", "anti_windup": anti_windup}
+    params = {"gain_set": "paper", "anti_windup": anti_windup}
     if k_max is not None:
         params["k_max"] = k_max
     gains = TDEASMCGains.from_params(params)
@@ -223,7 +223,7 @@ def test_switching_gains_do_not_grow_while_saturated():
     assert free[-1].min() > free[1].max()  # unsaturated: every gain grows (rule 12, |s| >= eps)
     held = _drive(_asmc(True), 1e-9)  # every command saturates from the first step on
     np.testing.assert_array_equal(held, np.broadcast_to(held[0], held.shape))  # k stays at k0 = 0 (no growth, nothing to lose)
-    wound = _drive(_asmc(False), 1e-9)  # the seed's law, without anti-windup: winds up
+    wound = _drive(_asmc(False), 1e-9)  # the paper's law, without anti-windup: winds up
     np.testing.assert_array_equal(wound, free)
 
 
@@ -262,7 +262,7 @@ def test_bad_desired_params_are_rejected(params, key):
 
     ctx = ControllerContext(system="dual_arm", coord_names=COORD_NAMES,
                             actuator_names=("base_torque", "tau_a1", "tau_a2", "tau_a3", "tau_b1", "tau_b2", "tau_b3"),
-                            control_dt=0.005, params={"gain_set": "seed", **params},
+                            control_dt=0.005, params={"gain_set": "paper", **params},
                             initial=JointMeasurement(0.0, np.zeros(7), np.zeros(7), names=COORD_NAMES))
     for name in ("tde", "tde_asmc"):
         with pytest.raises(ValueError, match=f"'{key}'"):
@@ -270,10 +270,10 @@ def test_bad_desired_params_are_rejected(params, key):
 
 
 # ------------------------------------------------------------------ the gains that acted, logged
-@pytest.mark.parametrize("gain_set", ["tuned", "seed"])
+@pytest.mark.parametrize("gain_set", ["tuned", "paper"])
 def test_logged_gains_are_the_ones_that_acted(tmp_path, gain_set):
     """tuned: H_bar in the log is the full matrix 0.05 x the nominal effective inertia (not the
-    seed's diagonal), with the T_d that acted; seed: the diagonal."""
+    paper's diagonal), with the T_d that acted; paper: the diagonal."""
     import json
 
     sc = load_scenario("detumble", ["controller.name=tde_asmc", f"controller.params.gain_set={gain_set}",

@@ -124,9 +124,9 @@ def test_mujoco_warning_stops_the_dual_arm_at_its_step(tmp_path):
 
 
 def test_mid_run_divergence_is_reported_at_the_step_it_happens(tmp_path):
-    """The seed's gains diverge after ~0.1 s (MuJoCo resets the data: bad qacc); the time
+    """The paper's gains diverge after ~0.1 s (MuJoCo resets the data: bad qacc); the time
     on the error, the result and the end of the log are the same control step."""
-    sim, res, out = _run(tmp_path, "detumble", ["controller.params.gain_set=seed"])
+    sim, res, out = _run(tmp_path, "detumble", ["controller.params.gain_set=paper"])
     period = sim.scenario.control.period_s
     assert res.status == "diverged" and 0.05 < res.t_end < 0.5
     _assert_stopped_at(res, out, "/dual_arm/state", res.t_end, period, "")
@@ -152,8 +152,8 @@ def test_absurd_initial_state_stops_the_tsr_at_t0(tmp_path, key):
 
 # ---------------------------------------------------------------------------------- CLI
 @pytest.mark.parametrize("overrides, onset", [([HUGE_K], "command"), ([HUGE_ANGLE], 0.0),
-                                              (["controller.params.gain_set=seed"], None)],
-                         ids=["command", "angle", "seed"])
+                                              (["controller.params.gain_set=paper"], None)],
+                         ids=["command", "angle", "paper"])
 def test_cli_stdout_and_stderr_agree_on_the_time(tmp_path, capsys, overrides, onset):
     out = tmp_path / "div.mcap"
     args = ["run", "detumble", "--duration", "1", "--out", str(out), "--quiet"]

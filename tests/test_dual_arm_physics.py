@@ -91,7 +91,7 @@ def test_mass_matrix_matches_independent_planar_computation(nominal):
 
 
 def test_free_response_conserves_momentum_and_energy(nominal):
-    """controller none, no orbit, 60 s at the seed's 5 ms RK4 step.
+    """controller none, no orbit, 60 s at the paper's 5 ms RK4 step.
 
     Stated bounds: relative drift of |P| (scaled by the largest body momentum) and of L_z
     <= 1e-6; kinetic energy relative drift <= 1e-6 (RK4 at 5 ms on this smooth planar

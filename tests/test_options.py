@@ -20,13 +20,13 @@ def _embedded(path) -> dict:
 
 
 def test_controller_option_keeps_set_params(tmp_path):
-    """--controller tde --set controller.params.gain_set=seed runs the seed set: the log's
-    scenario says so, and the run diverges as the seed set does in our model (exit 1)."""
-    out = tmp_path / "seed.mcap"
-    rc = main(["run", "detumble", "--controller", "tde", "--set", "controller.params.gain_set=seed",
+    """--controller tde --set controller.params.gain_set=paper runs the paper's set: the log's
+    scenario says so, and the run diverges as the paper's set does in our model (exit 1)."""
+    out = tmp_path / "paper.mcap"
+    rc = main(["run", "detumble", "--controller", "tde", "--set", "controller.params.gain_set=paper",
                "--duration", "1", "--out", str(out), "--quiet"])
     ctrl = _embedded(out)["controller"]
-    assert ctrl == {"name": "tde", "params": {"gain_set": "seed"}}  # the file's T_d (tde_asmc's) dropped
+    assert ctrl == {"name": "tde", "params": {"gain_set": "paper"}}  # the file's T_d (tde_asmc's) dropped
     assert rc == 1
 
 
@@ -34,10 +34,10 @@ def test_controller_option_drops_only_another_laws_file_params(tmp_path):
     (tmp_path / "base.yaml").write_text(load_scenario("detumble").to_yaml())
     p = tmp_path / "s.yaml"
     p.write_text("extends: base.yaml\ncontroller:\n  name: tde\n  params:\n    T_d: 20.0\n")
-    same = load_scenario(p, ["controller.params.gain_set=seed"], controller="tde")
-    assert same.controller.params == {"T_d": 20.0, "gain_set": "seed"}  # same law: the file's params stay
-    other = load_scenario(p, ["controller.params.gain_set=seed"], controller="tde_asmc")
-    assert other.controller.name == "tde_asmc" and other.controller.params == {"gain_set": "seed"}
+    same = load_scenario(p, ["controller.params.gain_set=paper"], controller="tde")
+    assert same.controller.params == {"T_d": 20.0, "gain_set": "paper"}  # same law: the file's params stay
+    other = load_scenario(p, ["controller.params.gain_set=paper"], controller="tde_asmc")
+    assert other.controller.name == "tde_asmc" and other.controller.params == {"gain_set": "paper"}
 
 
 def test_set_applies_after_duration(tmp_path):
@@ -104,9 +104,9 @@ def test_compare_controller_variants_keep_set_params(tmp_path):
 
     (label_a, a), (label_b, b) = load_variants(
         "detumble", [("controller=tde", "tde", []), ("controller=tde_asmc", "tde_asmc", [])],
-        ["controller.params.gain_set=seed"], duration=0.5)
-    assert a.controller.params == {"gain_set": "seed"}  # tde: the file's (tde_asmc's) T_d dropped
-    assert b.controller.params == {"gain_set": "seed", "T_d": 15.0}  # the file's own law keeps its params
+        ["controller.params.gain_set=paper"], duration=0.5)
+    assert a.controller.params == {"gain_set": "paper"}  # tde: the file's (tde_asmc's) T_d dropped
+    assert b.controller.params == {"gain_set": "paper", "T_d": 15.0}  # the file's own law keeps its params
     assert a.duration_s == b.duration_s == 0.5
 
 
@@ -127,7 +127,7 @@ def test_H_bar_acts_under_the_diagonal_estimate():
 
 
 def test_H_bar_scale_ignored_by_the_diagonal_estimate_is_an_error(capsys):
-    _fails(capsys, ["validate", "detumble", "--set", "controller.params.gain_set=seed", "--set",
+    _fails(capsys, ["validate", "detumble", "--set", "controller.params.gain_set=paper", "--set",
                     "controller.params.H_bar_scale=0.1"], "'H_bar_scale'", "inertia_estimate: nominal_model")
 
 

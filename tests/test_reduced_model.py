@@ -146,7 +146,7 @@ def test_gravity_is_gradient_of_effective_potential(p, xi, xid):
 @pytest.mark.parametrize("p, xi, xid", cases(4))
 def test_seed_form_is_the_same_equation(p, xi, xid):
     """M xi'' + N xi' + G = (tau_l, tau_alpha / l, tau_psi) with xi'' from forward_dynamics
-    (1e-12 relative); with rho = 0 the seed form is diag(1, 1/l, 1) (M_s, N, G_s) to round-off
+    (1e-12 relative); with rho = 0 the chapter's form is diag(1, 1/l, 1) (M_s, N, G_s) to round-off
     (1e-14: model_terms and the single-matrix functions share subexpressions differently)."""
     rng = np.random.default_rng(int(1e6 * xi[0]))
     tau = rng.normal(0.0, [1.0, 10.0, 0.1])

@@ -220,7 +220,7 @@ def test_rotating_frame_torque_vanishes_for_planar_spin():
 
 
 def test_disabled_body_keeps_its_rate_relative_to_the_frame():
-    """A body with its orbital forcing off (the seed's target) moves as if O were inertial:
+    """A body with its orbital forcing off (the chapter's target) moves as if O were inertial:
     no rotating-frame torque either, so a tumble relative to O is the torque-free one."""
     omega = SPIN * np.asarray(AXES["generic"])
     t_end = 600.0

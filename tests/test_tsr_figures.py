@@ -1,4 +1,4 @@
-"""Figures of TSR capture runs (``tsrsim.systems.tsr.figures``, seed Figs. 9.6-9.24) from brief vbar_capture logs."""
+"""Figures of TSR capture runs (``tsrsim.systems.tsr.figures``, the chapter's Figs. 9.6-9.24) from brief vbar_capture logs."""
 from pathlib import Path
 
 import numpy as np
@@ -122,7 +122,7 @@ def test_mixing_with_a_dual_arm_log_is_an_error(logs, tmp_path):
 
 def test_derived_quantities_agree_with_the_simulator(logs):
     """The centroid A + R(psi) d_b equals the gripper body's logged pose (/tf); the desired rates
-    xi' + r - Lambda e are the time derivative of the logged xi_d; the seed's bands are those of
+    xi' + r - Lambda e are the time derivative of the logged xi_d; the chapter's bands are those of
     tsrsim.analysis.summary."""
     (run,) = load_runs([logs["artc"]])
     rb = plotting_tsr.gripper_centroid(run)

@@ -108,7 +108,7 @@ def test_tether_mass_and_geometry(n):
             assert c == expect, name
         elif name.startswith(("tether_", "gripper_")):
             assert c == 0.0, name
-    if n == 1:  # the seed's rigid rod: one segment from O to A, a hinge and the reel slide, no coupling
+    if n == 1:  # the chapter's rigid rod: one segment from O to A, a hinge and the reel slide, no coupling
         assert [m.joint(j).name for j in range(m.njnt)][:3] == ["tether_hinge_0", "tether_slide_0", "gripper_hinge"]
         assert m.neq == 0
 
@@ -480,7 +480,7 @@ def test_open_fingers_let_the_handle_in_from_the_side():
 
 def _closed_on_the_handle():
     """The welded gripper with the handle at the capture centre, closed by the servos on the
-    seed's schedule (120 -> 52 deg at 2 deg/s); asserts that closing never touches the handle."""
+    chapter's schedule (120 -> 52 deg at 2 deg/s); asserts that closing never touches the handle."""
     m, d = _welded_gripper(T.GAMMA_OPEN)
     servos = [m.actuator(a).id for a in T.SERVO_NAMES]
     t_close = (T.GAMMA_OPEN - T.GAMMA_CLOSED) / -T.GAMMA_RATE
