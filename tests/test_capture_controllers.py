@@ -381,7 +381,7 @@ def test_registry_builds_and_steps(name):
         controllers.make(name, context(coord_names=("a", "b", "c")))
     with pytest.raises(ValueError, match="nominal"):
         controllers.make(name, context(extra={"nominal": {"mass": 25.0}}))
-    default = controllers.make(name, context(extra={}))  # SPEC values when extra is empty
+    default = controllers.make(name, context(extra={}))  # the values of docs/model/parameters.md when extra is empty
     assert default.nominal == NOMINAL and np.array_equal(default.h, H)
 
 

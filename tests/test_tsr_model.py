@@ -243,7 +243,7 @@ def _angular_momentum_z(m, d):
 
 def test_rigid_rod_free_flight():
     """N = 1, no reel force, no orbit: a frictionless slide (uniform motion of l), and energy
-    and angular momentum about O conserved from the SPEC initial state."""
+    and angular momentum about O conserved from the initial state of docs/model/parameters.md."""
     tp = T.TetherParams(n_segments=1)
     m, d = _build(tp, timestep=0.005, mujoco_contact=False)  # the gripper would reach the handle
     # gripper aligned with the tether (psi = alpha - 90 deg): nothing couples into the slide

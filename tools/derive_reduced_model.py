@@ -74,7 +74,7 @@ STATE_ARGS = (l, alpha, psi, l_d, alpha_d, psi_d, m, I_z, d_bx, d_by, w, rho, I_
 
 
 def rot(a) -> sp.Matrix:
-    """Planar rotation R(a), body -> orbital (SPEC notation)."""
+    """Planar rotation R(a), body -> orbital (the notation of docs/model/tsr.md)."""
     return sp.Matrix([[sp.cos(a), -sp.sin(a)], [sp.sin(a), sp.cos(a)]])
 
 

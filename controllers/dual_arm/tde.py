@@ -214,7 +214,7 @@ def _inertia_estimate(value: Any, estimate: str) -> np.ndarray:
 class TDEController:
     r"""TDE control of the 7 coordinates q = (theta_b, q_a1..3, q_b1..3) (docs/model/dual-arm.md).
 
-    Plant (SPEC form of the paper's eq. 4; Gamma lumps everything but the constant estimate
+    Plant (the paper's eq. 4 in the form of docs/model/dual-arm.md; Gamma lumps everything but the constant estimate
     :math:`\bar H`): :math:`\bar H \ddot q + \Gamma(t) = \tau`. With the desired motion
     :math:`(q_d, \dot q_d, \ddot q_d)` and L the control period:
 
@@ -226,7 +226,7 @@ class TDEController:
 
     If :math:`\hat\Gamma = \Gamma` the closed loop is :math:`\dot s = -\beta s`, i.e. the
     paper's eq. (9) :math:`\ddot e + (K_\lambda + \beta)\dot e + \beta K_\lambda e = 0`. (The paper's
-    Gamma is in acceleration units, :math:`\ddot q = \bar H^{-1}\tau + \Gamma`; SPEC's,
+    Gamma is in acceleration units, :math:`\ddot q = \bar H^{-1}\tau + \Gamma`; docs/model/dual-arm.md's,
     used here, is :math:`-\bar H` times it.) All gains are diagonal, stored as 7-vectors.
 
     **Which acceleration pairs with which torque.** ``step`` at :math:`t_k = t` returns

@@ -157,7 +157,7 @@ def k_max_for_limits(H_bar: np.ndarray, limit) -> np.ndarray:
 
 
 def sat_signum(s: np.ndarray, delta: float, out: np.ndarray | None = None) -> np.ndarray:
-    """Boundary-layer signum (the paper, eq. 11, SPEC reading): sat(s_i / delta), in [-1, 1]
+    """Boundary-layer signum (the paper, eq. 11, as read in docs/model/dual-arm.md): sat(s_i / delta), in [-1, 1]
     (:func:`controllers.dual_arm.tde_law.sat_signum_into`, the law's own)."""
     s = np.ascontiguousarray(s, dtype=float)
     out = np.empty_like(s) if out is None else out
@@ -179,7 +179,7 @@ def adaptive_gain_rate(k: np.ndarray, s: np.ndarray, gains: TDEASMCGains, out: n
 
     i.e. for k_i > 0: ``+phi |s|/alpha`` outside the band (|s_i| >= eps_i), ``-phi alpha/|s|``
     inside; at k_i = 0 (``k_i <= 0`` is read as 0): ``+phi0 |s|/alpha0`` (never negative).
-    theta is per axis (SPEC), not the paper's infinity norm of s. In the ``1/|s|`` branch
+    theta is per axis (docs/model/dual-arm.md), not the paper's infinity norm of s. In the ``1/|s|`` branch
     |s_i| is floored at 1e-12 rad/s to keep the rate finite.
 
     Args:

@@ -329,7 +329,7 @@ def check_tsr_context(context: ControllerContext, controller: str) -> None:
 
 
 def nominal_from_context(context: ControllerContext) -> tuple[TSRParams, np.ndarray]:
-    """The nominal TSRParams and ``h`` from ``context.extra`` (SPEC values where absent)."""
+    """The nominal TSRParams and ``h`` from ``context.extra`` (the values of docs/model/parameters.md where absent)."""
     extra = dict(context.extra or {})
     nominal = dict(extra.get("nominal") or {})
     known = ("m", "I_z", "d_b", "w", "rho", "I_x", "I_y")

@@ -63,7 +63,7 @@ compression, docs/model/tsr.md); its generalised force on the deployed length is
 Thrust is in body axes: an allocator rotates orbital-frame forces by ``R(psi)^T``.
 
 Angles: ``psi`` is the gripper yaw from the orbital frame, ``R(psi)`` maps body to orbital axes
-(SPEC notation); ``psi = 0`` <=> ``x_b, y_b`` along ``x, y`` (the capture attitude when the
+(the notation of docs/model/tsr.md); ``psi = 0`` <=> ``x_b, y_b`` along ``x, y`` (the capture attitude when the
 target's yaw is 0; docs/model/tsr.md's check holds). docs/model/parameters.md's initial ``psi = 90 deg`` is used as
 written: at t = 0 the forward axis points along -x, 90 deg from the capture attitude, and the
 handle enters the capture area from the +x_b side while the gripper turns (README, "psi").
