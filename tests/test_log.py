@@ -153,18 +153,23 @@ def test_field_names_and_values_of_the_detumble_state(run_logs):
     assert k.shape[1] == 7
 
 
-@pytest.mark.parametrize("name", ["tc", "artc"])
-def test_capture_controller_state_is_logged_from_its_row_as_state_gives_it(tmp_path, name):
-    """The capture laws write their logged state as a row (log_into): the logged messages equal
-    the controller's state() at each step (independent: the dicts the step's state holds), and a
+@pytest.mark.parametrize("scenario, name, fewer", [("vbar_capture", "tc", ("e", "Q")),
+                                                   ("vbar_capture", "artc", ("e", "Q")),
+                                                   ("detumble", "tde", ("s", "e")),
+                                                   ("detumble", "tde_asmc", ("k", "e"))])
+def test_controller_state_is_logged_from_its_row_as_state_gives_it(tmp_path, scenario, name, fewer):
+    """The laws write their logged state as a row (log_into): the logged messages equal the
+    controller's state() at each step (independent: the dicts the step's state holds), and a
     subclass logging other keys falls back to the dicts, with its own keys in the log."""
     import controllers.tsr.tc as tc
 
     for sub in (False, True):
-        sc = load_scenario("vbar_capture", overrides={"controller.name": name})
+        sc = load_scenario(scenario, overrides={"controller.name": name})
         sim = Simulation(sc)
-        if sub:  # the same law, fewer keys logged: log_into cannot write them
-            sim.controller.__class__ = type("Fewer", (type(sim.controller),), {"log_keys": ("e", "Q")})
+        if sub:  # the same law, other keys logged: the inherited log_into cannot write them
+            sim.controller.__class__ = type("Fewer", (type(sim.controller),), {"log_keys": fewer})
+            if hasattr(sim.controller, "_bind"):
+                sim.controller._bind()  # (the TDE laws bind their state's views at construction)
         seen = []
         real_step = sim.controller.step
 
@@ -178,7 +183,9 @@ def test_capture_controller_state_is_logged_from_its_row_as_state_gives_it(tmp_p
         assert sim.run(path, duration=0.3).status == "completed"
         assert (sim._ctrl_row is None) == sub
         logged = [m for _, m in read_log(path).messages["/controller/state"]]
-        assert len(logged) >= len(seen) == 30 and set(logged[0]) == set(seen[0]) | {"t"}
+        n = round(0.3 / sc.control.period_s)
+        assert len(logged) >= len(seen) == n and set(logged[0]) == set(seen[0]) | {"t"}
+        assert set(seen[0]) == set(fewer if sub else sim.controller.log_keys)
         for want, got in zip(seen, logged):
             for k, v in want.items():
                 np.testing.assert_array_equal(np.asarray(got[k], dtype=float), v, err_msg=k)

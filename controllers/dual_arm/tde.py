@@ -331,11 +331,12 @@ class TDEController:
         self._q_d, self._qd_d, self._qdd_d = st["q_d"], st["qd_d"], st["qdd_d"]
         self._state_views = tuple((k, st[k]) for k in self._state_keys)
         # the logged vectors are the first fields of the state vectors: one contiguous span
-        keys = law.STATE_VECTORS[:len(self.log_keys)]
-        assert keys == self.log_keys, (keys, self.log_keys)
-        start = self.law_state.dtype.fields["e"][1]
-        span = self.law_state.view(np.uint8)[start:start + 8 * self.n * len(self.log_keys)]
-        self._log_span = span.view(np.float64)
+        # (a subclass logging other keys has none: its log takes the state's dicts)
+        self._log_span = None
+        if tuple(self.log_keys) == law.STATE_VECTORS[:len(self.log_keys)]:
+            start = self.law_state.dtype.fields["e"][1]
+            span = self.law_state.view(np.uint8)[start:start + 8 * self.n * len(self.log_keys)]
+            self._log_span = span.view(np.float64)
 
     def __getstate__(self):  # views do not survive copy/pickle as views
         state = self.__dict__.copy()
@@ -393,7 +394,11 @@ class TDEController:
 
     def log_into(self, out: np.ndarray) -> None:
         """Write the :attr:`log_keys` values of :meth:`state`, flattened in key order, into
-        ``out`` (1-D, contiguous): what the log writer records each step, without the dict."""
+        ``out`` (1-D, contiguous): what the log writer records each step, without the dict.
+        ValueError where the logged keys are not the state's first vectors (a subclass's own
+        ``log_keys``): the writer then logs the dicts."""
+        if self._log_span is None:
+            raise ValueError(f"{type(self).__name__}.log_keys {self.log_keys} are not one span of the state")
         out[...] = self._log_span
 
     def record_applied(self, tau_applied) -> None:
