@@ -212,19 +212,13 @@ def tde_step(t, q, qd, qdd, constants, state):  # pragma: no cover - compiled
         gain_rate_into(k, s, c.eps, c.phi_over_alpha, c.minus_phi_alpha, c.phi0_over_alpha0, kdot)
 
     Gamma_hat, Hx = st.Gamma_hat, st.H_x
-    if c.full_H:  # H qdd_prev, then H v: row sums in column order (no BLAS call to compile)
-        H = c.H
+    if c.full_H:
+        np.dot(c.H, qdd_prev, Hx)  # the BLAS product
         for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += H[i, j] * qdd_prev[j]
-            Gamma_hat[i] = tau_prev[i] - acc  # (7)
+            Gamma_hat[i] = tau_prev[i] - Hx[i]  # (7)
+        np.dot(c.H, v, Hx)
         for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += H[i, j] * v[j]
-            Hx[i] = acc
-            tau_prev[i] = acc + Gamma_hat[i]  # (8)
+            tau_prev[i] = Hx[i] + Gamma_hat[i]  # (8)
     else:
         H_diag = c.H_diag
         for i in range(n):
