@@ -14,7 +14,7 @@ control:
 controller:
   name: tde_asmc         # the paper's TDE + adaptive sliding mode (--controller tde | none)
   params:
-    gain_set: tuned      # "paper": the printed gains (they diverge in our model, docs/decisions/)
+    gain_set: tuned      # "paper": the printed gains (they diverge in our model, docs/decisions/0017-tde-inertia-estimate.md)
     T_d: 15.0            # detumble time of the desired motion, s
 orbit:
   enabled: false

@@ -8,7 +8,7 @@ description: tethered gripper captures a spinning 500 kg target by its handle (-
 seed: 0
 duration_s: 60.0
 physics:
-  timestep_s: 0.005      # RK4: capture metrics within 2e-4 of 1 ms and 2 ms (docs/decisions/)
+  timestep_s: 0.005      # RK4: capture metrics within 2e-4 of 1 ms and 2 ms (docs/decisions/0037-capture-step-and-control-period.md)
   integrator: RK4
 control:
   period_s: 0.01         # the chapter does not give one; 100 Hz
@@ -46,14 +46,14 @@ tsr:
     alpha_deg: 90.0
     l_dot_m_s: 0.0
     alpha_dot_deg_s: 0.0
-    psi_deg: 90.0        # docs/model/parameters.md: a quarter turn from the capture attitude (docs/decisions/)
+    psi_deg: 90.0        # docs/model/parameters.md: a quarter turn from the capture attitude (docs/decisions/0023-psi-convention-and-initial-attitude.md)
     psi_dot_deg_s: 5.0
   fingers:
     gamma1_start_deg: 120.0
     gamma1_rate_deg_s: -2.0
     gamma1_closed_deg: null   # the model's caging angle
     gamma2_deg: 120.0
-    start_s: 20.0        # not given by the chapter; the handle enters the open side at ~36-39 s (docs/decisions/)
+    start_s: 20.0        # not given by the chapter; the handle enters the open side at ~36-39 s (docs/decisions/0039-finger-closing-start.md)
   contact:
     model: analytic      # analytic | mujoco (--set tsr.contact.model=mujoco)
     k_N_m: 500.0

@@ -194,7 +194,7 @@ def dalembert_residual(der: Derivation) -> sp.Matrix:
     return (lhs - inertial).applyfunc(_canonical)
 
 
-# Compact closed form (the form written in docs/decisions/, "TSR reduced model"). d_par and d_perp are
+# Compact closed form (the form written in docs/derivations/reduced-tsr-model.md). d_par and d_perp are
 # the components of d = R(psi) d_b along the tether (e_r) and across it (e_a).
 d_par = d_bx * sp.cos(psi - alpha) - d_by * sp.sin(psi - alpha)
 d_perp = d_bx * sp.sin(psi - alpha) + d_by * sp.cos(psi - alpha)

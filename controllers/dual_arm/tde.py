@@ -54,7 +54,7 @@ SEED_BETA = tuple(1e-3 * v for v in (0.5, 0.06, 0.04, 0.01, 0.06, 0.04, 0.01))  
 
 
 #: Changes of the "tuned" parameter set from the paper's printed values (see
-#: controllers.dual_arm.tde_asmc and docs/decisions/): a full-matrix inertia estimate.
+#: controllers.dual_arm.tde_asmc and docs/decisions/0017-tde-inertia-estimate.md): a full-matrix inertia estimate.
 TUNED_INERTIA = {"inertia_estimate": "nominal_model", "H_bar_scale": 0.05}
 #: parameter sets of the TDE law: "paper" (the paper's printed values) and "tuned" (the
 #: default; the paper's set diverges in our model)

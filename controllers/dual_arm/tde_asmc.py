@@ -69,7 +69,7 @@ GAIN_SETS: dict[str, dict[str, Any]] = {
     },
 }
 # "tuned" = the "paper" set with the entries changed after running the MuJoCo plant (docs/model/dual-arm.md:
-# keep both sets; docs/decisions/ says why). The paper's diagonal H_bar violates the TDE
+# keep both sets; docs/decisions/0017-tde-inertia-estimate.md says why). The paper's diagonal H_bar violates the TDE
 # stability condition ||I - M^-1 H_bar|| < 1 in our geometry (2.12 at the grasp: arm b's
 # H_bar = 0.36 exceeds twice its smallest effective inertia, 0.115 kg m^2), and the loop
 # diverges within 0.15 s. The tuned estimate is a constant full matrix: 0.05 x the robot's

@@ -28,7 +28,7 @@ r"""Adaptive robust target capture control (ARTC), the chapter's controller (eq.
 
 **Ultimate bound of r** (the chapter's Lyapunov argument, eq. 9.47-9.55, corrected). The chapter's
 form is the symmetric form row-scaled by :math:`S = \mathrm{diag}(1, 1/l, 1)`, and only the
-symmetric form has :math:`\dot M - 2N` skew (docs/decisions/, "TSR reduced model"). Write the
+symmetric form has :math:`\dot M - 2N` skew (docs/derivations/reduced-tsr-model.md). Write the
 plant as :math:`M_0\ddot\xi + N_0\dot\xi + G_0 + \rho = Q` (nominal model at the measured
 state plus everything else, :math:`\rho`), and :math:`\rho = \Theta^{*T}\Phi + \delta` for
 some ideal weights :math:`\Theta^*`. The error equation (9.38)

@@ -28,8 +28,8 @@ N s/rad, N m s/rad: ``K_units: absolute``, and what :class:`TCController` takes)
 ``0.3 / 27`` (l), ``4.5 / 5087`` (alpha: 9e-4 1/s at 200 m) and ``0.3 / 2.6`` (psi) per second,
 far slower than the chapter's own settling times; the factories (``controllers.make("tc" | "artc")``)
 read it per unit mass by default (``K_units: per_unit_mass``): ``K * diag(M0)`` at the desired
-state at t = 0, so r decays at 0.3, 4.5 and 0.3 1/s (:func:`build_parts`; docs/decisions/,
-"The units of the chapter's K").
+state at t = 0, so r decays at 0.3, 4.5 and 0.3 1/s (:func:`build_parts`; docs/derivations/k-units.md,
+docs/decisions/0046-k-per-unit-mass.md).
 
 ``step`` must be called once per control period (the impedance filters are discretised for
 it): consecutive times differ by ``control_dt`` (checked, relative tolerance 1e-6).
@@ -344,8 +344,8 @@ def nominal_from_context(context: ControllerContext) -> tuple[TSRParams, np.ndar
     return p, h
 
 
-#: readings of the inner-loop gain ``K`` in a params block (``K_units``); docs/decisions/
-#: "The units of the chapter's K"
+#: readings of the inner-loop gain ``K`` in a params block (``K_units``); docs/decisions/0046-k-per-unit-mass.md,
+#: docs/derivations/k-units.md
 K_UNITS = ("per_unit_mass", "absolute")
 
 

@@ -35,7 +35,7 @@ touching the handle beyond its end.
 
 **MuJoCo native** (:class:`MujocoContact`, :func:`add_mujoco_pairs`). Explicit ``<pair>``
 elements between each place geom and the handle, with ``solref``/``solimp`` from
-:func:`mujoco_contact_params` (derivation in ``docs/decisions/, "Gripper-handle contact models"``)::
+:func:`mujoco_contact_params` (derivation in ``docs/derivations/mujoco-contact-stiffness.md``)::
 
     static force / penetration = -solref[0] / ((1 - d) * efc_diagA),   solimp = (d, d, ...)
     efc_diagA = body_invweight0[b1, 0] + body_invweight0[b2, 0]   (fixed at compile time)

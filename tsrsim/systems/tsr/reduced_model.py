@@ -13,7 +13,7 @@ index  name          unit   meaning
 
 Gripper centroid ``r_b = A + R(psi) d_b`` (``d_b``: from ``A`` to the centroid, body axes).
 Equations of motion, derived with sympy by ``tools/derive_reduced_model.py`` (a developer tool; the math,
-assumptions and the comparison with the chapter's eq. 9.19 are in docs/decisions/)::
+assumptions and the comparison with the chapter's eq. 9.19 are in docs/derivations/reduced-tsr-model.md)::
 
     M_s(xi) xi'' + N(xi, xi') xi' + G_s(xi) = tau + F_reel(xi')
 

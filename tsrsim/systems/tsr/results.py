@@ -177,7 +177,7 @@ def _capture_sentences(rows) -> list[str]:
             "chapter's own settling times; per unit mass (the default) at 0.3, 4.5 and 0.3 1/s "
             "(docs/decisions/0046-k-per-unit-mass.md, docs/derivations/k-units.md).")
     out.append("* Our model is not the authors': the gripper layout (Fig. 9.2), the RBF network, the tether "
-               "density and the control period are not given (docs/model/tsr.md, docs/decisions/), so the "
+               "density and the control period are not given (docs/model/tsr.md, docs/decisions/0037-capture-step-and-control-period.md), so the "
                "numbers differ. The settling metrics over the whole run (from a time to the end) are broken by "
                "the grasp: once the fingers hold the handle (about 30 mm ahead of the capture centre, while the "
                "reference, computed with the nominal d_b0 = 0.30 m against the plant's 0.25 m, asks for 50 mm) "

@@ -370,7 +370,7 @@ class TSRSystem(SystemBase):
         logged control step since they got there. ``captured``: caged, and the relative motion
         is small: RMS over the last ``CAPTURE_WINDOW_S`` of logged steps (or since the fingers
         closed, if later) below 0.05 m/s and 2 deg/s (a single sample of a handle rattling in
-        the cage is not converged in the step; docs/decisions/). Both are False when the steps were not logged through
+        the cage is not converged in the step; docs/decisions/0056-capture-outcome.md). Both are False when the steps were not logged through
         :meth:`log_step` (which follows the cage)."""
         closed, rel, inside = self._cage_geometry()
         caged = closed and inside and self._closed_since is not None and not self._escaped
