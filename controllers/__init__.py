@@ -25,8 +25,6 @@ import sys
 from dataclasses import dataclass, field
 from typing import Any, Callable
 
-import numpy as np
-
 from controllers.base import Controller, JointMeasurement
 
 __all__ = [

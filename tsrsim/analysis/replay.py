@@ -31,7 +31,7 @@ from tsrsim.scenario.typed import to_data
 from tsrsim.errors import LogError, ScenarioError
 from tsrsim.io.log import read_log
 from tsrsim import systems
-from tsrsim.scenario import DuplicateKeyError, Scenario, load_yaml, scenario_from_data
+from tsrsim.scenario import DuplicateKeyError, load_yaml, scenario_from_data
 
 #: default of ``--tolerance``: largest accepted |replayed - logged| over every state, in the
 #: state's units (rad, rad/s, m, m/s). Bit-exact on the same build; give a tolerance to compare

@@ -1,9 +1,6 @@
 """``tsrsim campaign run FILE`` and ``tsrsim campaign report DIR``."""
 from __future__ import annotations
 
-import argparse
-import sys
-
 HELP = "Monte Carlo dispersions and sweeps of a scenario, on a process pool or on Ray"
 
 

@@ -22,7 +22,7 @@ import itertools
 import numpy as np
 from scipy import special, stats
 
-from tsrsim.campaign.spec import Campaign, Choice, Grid, LogNormal, Normal, TruncatedNormal, Uniform
+from tsrsim.campaign.spec import Campaign, Choice, LogNormal, Normal, TruncatedNormal, Uniform
 
 
 def ppf(d, u: np.ndarray) -> np.ndarray | list:

@@ -19,7 +19,6 @@ import reprlib
 import math
 import re
 import types
-import typing
 from typing import Any, Literal, Union, get_args, get_origin, get_type_hints
 
 from tsrsim.errors import ScenarioError
