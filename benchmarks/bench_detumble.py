@@ -101,10 +101,27 @@ def main(argv=None) -> int:
           f"({best_bare / n_phys * 1e6:.2f} us/step)")
     print(f"  full loop         : {sc.duration_s / best_full:10.1f} sim s / {args.clock} s "
           f"({best_full / n_phys * 1e6:.2f} us/step)")
-    print(f"  ratio full / bare : {best_full / best_bare:10.2f}")
+    ratio = best_full / best_bare
+    print(f"  ratio full / bare : {ratio:10.2f}")
     if size:
         print(f"  log size          : {size / 1e6:.2f} MB")
+    target = _target(sc, args)
+    if target is not None:
+        print(f"  target (issue 11) : {target:10.2f}   {'met' if ratio <= target else 'NOT met'}")
     return 0
+
+
+def _target(sc, args) -> float | None:
+    """Issue 11's bound of the logged ratio where this run is the one it names: the detumble with
+    tde_asmc, the capture with ARTC and its 20-segment tether, logged, CPU time, no overrides."""
+    if args.log != "on" or args.clock != "cpu" or args.set:
+        return None
+    if sc.system == "dual_arm" and args.scenario == "detumble" and args.controller == "tde_asmc":
+        return 1.8
+    if sc.system == "tsr" and args.scenario == "vbar_capture" and args.controller == "artc" \
+            and sc.tsr.tether.n_segments == 20:
+        return 1.6
+    return None
 
 
 if __name__ == "__main__":
