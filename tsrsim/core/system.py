@@ -59,7 +59,10 @@ class System(Protocol):
 
     def needs_forward(self, controller) -> bool:
         """Whether :meth:`measure` needs a forward pass after the physics steps (e.g. for
-        the simulator's accelerations); without it the loop skips that pass."""
+        the simulator's accelerations); without it the loop skips that pass. Called once at
+        the start of each run (and of each environment episode), before the first step; a
+        system may keep the answer for its own use (the dual arm's :meth:`log_step` then runs
+        the coming step's forward pass itself)."""
 
     #: Whether :meth:`log_step` reads quantities of a forward pass at the logged state (False:
     #: it computes what it logs itself).
