@@ -61,6 +61,11 @@ def main(argv=None) -> int:
         (d0, r0, _, s0, _, _), (d1, r1, _, s1, _, _) = rows[-2], rows[-1]
         print(f"growth per simulated second ({d0:g} s -> {d1:g} s): run {(r1 - r0) / (d1 - d0) * 1e3:.2f} kB/s, "
               f"summary {(s1 - s0) / (d1 - d0) * 1e3:.2f} kB/s")
+    for d, run_mb, _, sum_mb, _, _ in rows:
+        if args.scenario == "detumble" and d == 3000.0:  # issue 11's targets name this run
+            for what, mb in (("tsrsim run detumble --duration 3000", run_mb), ("tsrsim summary of its log", sum_mb)):
+                print(f"target (issue 11): {what} <= 300 MB: measured {mb:.1f} MB  "
+                      f"{'met' if mb <= 300 else 'NOT met'}")
     return 0
 
 
