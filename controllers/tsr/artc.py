@@ -214,9 +214,9 @@ class ARTCController(TCController):
     def log_into(self, out: np.ndarray) -> None:
         """TC's logged values, then rho_hat and |Theta_hat|_F (:attr:`log_keys` order)."""
         super().log_into(out)
-        out[12:15] = self.last.rho_hat
-        th = self.Theta_hat.reshape(-1)
-        out[15] = math.sqrt(float(th.dot(th)))
+        n, th = 3 * len(TCController._row_keys), self.Theta_hat.reshape(-1)
+        out[n:n + 3] = self.last.rho_hat
+        out[n + 3] = math.sqrt(float(th.dot(th)))  # (as state() computes it)
 
     def _add_terms(self, xi: np.ndarray, xid: np.ndarray, r: np.ndarray, Q: np.ndarray) -> None:
         g = self.gains

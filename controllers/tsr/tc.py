@@ -251,8 +251,10 @@ class TCController:
         other keys without its own log_into: ValueError, and the log takes the dicts.)"""
         if self.log_keys != self._row_keys:
             raise ValueError(f"{type(self).__name__}.log_keys is not {self._row_keys}")
-        s = self.last
-        out[0:3], out[3:6], out[6:9], out[9:12] = s.xi_d, s.e, s.r, s.Q
+        s, i = self.last, 0
+        for key in TCController._row_keys:  # (3-vectors of the last step's state)
+            out[i:i + 3] = getattr(s, key)
+            i += 3
 
     # --------------------------------------------------------------------------- law
     def step(self, t: float, m: TSRMeasurement) -> np.ndarray:
