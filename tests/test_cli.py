@@ -52,6 +52,32 @@ def test_same_scenario_same_log_messages(short_log, tmp_path):
     assert a.attachments == b.attachments
 
 
+def test_a_compilation_is_announced_once_on_the_terminal_stream(tmp_path):
+    """What `tsrsim run` writes to a terminal while numba compiles (a first run): one line for
+    the process, however many kernels follow; nothing while nothing compiles."""
+    import io
+
+    import numba
+
+    from tsrsim.cli import announce_compilation
+
+    stream = io.StringIO()
+    announce_compilation(stream)
+    assert stream.getvalue() == ""
+
+    @numba.njit  # (no cache: compiled here)
+    def first(x):
+        return x + 1.0
+
+    @numba.njit
+    def second(x):
+        return first(x) * 2.0
+
+    assert second(1.0) == 4.0
+    lines = stream.getvalue().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("tsrsim: compiling the numba kernels")
+
+
 def test_summary_json(short_log, capsys):
     assert main(["summary", str(short_log), "--json"]) == 0
     m = json.loads(capsys.readouterr().out)

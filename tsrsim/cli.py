@@ -57,6 +57,28 @@ def _load(args):
                          duration=getattr(args, "duration", None))
 
 
+def announce_compilation(stream) -> None:
+    """Write one line to ``stream`` when numba starts compiling in this process (a first run
+    after an install or an update compiles the laws' kernels for seconds: record 0421; later
+    runs load them from the cache and say nothing)."""
+    from numba.core import event
+
+    class _Once(event.Listener):  # (stays registered: numba iterates its listeners as it calls them)
+        said = False
+
+        def on_start(self, ev):
+            if self.said:
+                return
+            self.said = True
+            print("tsrsim: compiling the numba kernels of this run (the first run after an install "
+                  "or an update; cached for later runs)...", file=stream, flush=True)
+
+        def on_end(self, ev):
+            pass
+
+    event.register("numba:compile", _Once())
+
+
 def _simulation(args, sc):
     """The scenario's Simulation. A ValueError while its model is built from a validated
     scenario (MuJoCo refusing an inertia, a singular mass matrix) is the scenario's: one line,
@@ -64,6 +86,8 @@ def _simulation(args, sc):
     from tsrsim.core.loop import Simulation
     from tsrsim.errors import ScenarioError
 
+    if sys.stderr.isatty():  # (a terminal: say why the first run pauses; logs and pipes stay clean)
+        announce_compilation(sys.stderr)
     try:
         return Simulation(sc)
     except ValueError as exc:
