@@ -551,8 +551,8 @@ def _analytic_report_kernel(out, ref_src, active, penetration, force, point, wre
                             n_contacts):  # pragma: no cover - jitted
     """:meth:`AnalyticContact.report`'s arrays from the evaluation ``out``: ``penetration =
     -delta`` where active, else 0; ``wrench = (F_x, F_y, r_x F_y - r_y F_x) * active`` with
-    ``r = point - ref``. (It does not call :func:`_analytic_kernel`: a compiled caller would
-    compile a second copy of it, 3.3 s of a first run's 7.9 s.)
+    ``r = point - ref``. (It takes the evaluation's output rather than calling
+    :func:`_analytic_kernel`: :meth:`AnalyticContact.report` calls the two in turn.)
     """
     rx0, ry0, rz0 = ref_src[0], ref_src[1], ref_src[2]
     ref[0], ref[1], ref[2] = rx0, ry0, rz0
